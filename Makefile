@@ -1,0 +1,31 @@
+# Set-up and the two entry points. `make demo` and `make test` each do all set-up on a fresh
+# machine: Debian's graphviz (for diagram pictures) when `dot` is missing, a virtual environment
+# in .venv, and the project with its dev extras (torch/torchvision pinned in pyproject.toml to the
+# pair that installs from this machine's disk).
+
+PYTHON ?= python3
+VENV := .venv
+BIN := $(VENV)/bin
+STAMP := $(VENV)/.installed
+SUDO := $(shell [ "$$(id -u)" = 0 ] || echo sudo)
+
+.PHONY: setup demo test clean
+
+setup: $(STAMP)
+
+$(STAMP): pyproject.toml
+	@command -v dot >/dev/null 2>&1 || { echo "installing graphviz (apt)"; \
+	  $(SUDO) apt-get update -qq && $(SUDO) DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz >/dev/null; }
+	@[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install -q --upgrade pip
+	$(BIN)/python -m pip install -q -e '.[dev]'
+	@touch $(STAMP)
+
+demo: setup
+	$(BIN)/drake-crack snapshot --out runs/demo
+
+test: setup
+	$(BIN)/python -m pytest
+
+clean:
+	rm -rf runs .pytest_cache

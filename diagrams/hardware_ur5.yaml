@@ -1,0 +1,27 @@
+# A real UR5 (CB3) over RTDE, with the same structure, camera calibration and limits as the
+# simulated default. The camera pose here is the hand-eye calibration result (X_WC); noise and
+# hand_eye_error describe the simulation only and are ignored on hardware.
+random_seed: 0
+structure:
+  spec: s06
+  position_xy_m: [0.45, 0.0]
+camera:
+  position_m: [0.50, 0.0, 0.33]
+  look_at_m: [0.45, 0.0, 0.01]
+arm: !RtdeUr5
+  host: 192.168.1.10
+  allowed_hosts: [192.168.1.10]    # the driver contacts no other host
+  controller: cb3
+  frequency_hz: 125.0
+  initial_q_rad: [2.24, -1.9, 1.9, -1.57, -1.57, 0.0]
+motion:
+  max_velocity_rad_s: [0.5, 0.5, 0.5, 0.8, 0.8, 0.8]   # slower than simulation for a first run
+  max_acceleration_rad_s2: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
+  max_jerk_rad_s3: [5.0, 5.0, 5.0, 8.0, 8.0, 8.0]
+  standoff_m: 0.01
+  press_speed_m_s: 0.002
+contact_detector:
+  threshold_N: 5.0
+  force_cap_N: 20.0                # CB3 force is estimated from joint currents: keep a low cap
+  travel_limit_m: 0.015
+  timeout_s: 15.0

@@ -1,0 +1,53 @@
+# The default simulated inspection: UR5 (CB3) with a GelSight on a table, structure s06 (real and
+# painted fake cracks), RealSense-D435i-like camera above it. Units: metres, radians unless a key
+# says otherwise. Every noise default is taken from the real hardware (see drake_crack/scenario.py).
+random_seed: 0
+plant_config:
+  time_step: 0.001
+  contact_model: hydroelastic_with_fallback
+  discrete_contact_approximation: sap
+structure:
+  spec: s06                      # a default name (s01..s10) or a path to a spec YAML
+  position_xy_m: [0.45, 0.0]
+  yaw_deg: 0.0
+table:
+  size_m: [1.2, 0.9, 0.04]
+  center_xy_m: [0.3, 0.0]
+camera:
+  position_m: [0.50, 0.0, 0.33]
+  look_at_m: [0.45, 0.0, 0.01]
+  image_up_W: [0.0, 1.0, 0.0]
+  width: 1280
+  height: 720
+  focal_x_px: 920.0
+  focal_y_px: 920.0
+  center_x_px: 639.5
+  center_y_px: 359.5
+  noise:
+    depth_sigma_per_m2: 0.004      # D435i: ~1 mm RMS at 0.5 m, growing with z^2
+    depth_unit_m: 0.001            # D435i default depth unit
+    edge_dropout: 0.6
+    random_dropout: 0.002
+    color_sigma: 2.0
+  hand_eye_error:
+    translation_m: 0.001
+    rotation_deg: 0.3
+arm: !SimUr5
+  initial_q_rad: [2.24, -1.9, 1.9, -1.57, -1.57, 0.0]
+  wrench_noise:
+    force_sigma_N: 0.5             # e-Series flange F/T; a CB3 estimates force from currents: ~3.5
+    torque_sigma_Nm: 0.02
+planner:
+  spacing_fraction: 0.8            # paper: d = 4/5 of the GelSight view length
+  spur_prune_mm: 2.0
+motion:
+  max_velocity_rad_s: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
+  max_acceleration_rad_s2: [2.0, 2.0, 2.0, 3.0, 3.0, 3.0]
+  max_jerk_rad_s3: [10.0, 10.0, 10.0, 15.0, 15.0, 15.0]
+  standoff_m: 0.01
+  press_speed_m_s: 0.002
+contact_detector:
+  threshold_N: 5.0
+  force_cap_N: 25.0
+  travel_limit_m: 0.015
+  timeout_s: 15.0

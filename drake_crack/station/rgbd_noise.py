@@ -1,0 +1,100 @@
+"""RealSense D435i-like noise on rendered RGB-D images, and the hand-eye calibration error.
+
+The renderer gives perfect images; a real D435i does not. The model (parameters in
+``scenario.RgbdNoiseConfig``): depth noise σ(z) = c·z², spatially correlated like stereo matching
+noise, quantised to the depth unit; holes next to depth edges and a few random ones; Gaussian colour
+noise. Missing depth is NaN (a real D435i reports 0; the hardware port converts).
+
+Noise is a pure function of (seed, capture time), so evaluating an output twice at the same time
+gives the same image.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+from pydrake.common.eigen_geometry import AngleAxis
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
+
+from drake_crack.scenario import HandEyeErrorConfig, RgbdNoiseConfig
+
+
+def noisy_depth(depth_m: np.ndarray, config: RgbdNoiseConfig,
+                rng: np.random.Generator) -> np.ndarray:
+    """Applies the depth noise model to a true z-depth image (metres, 0 or inf = no return)."""
+    depth = np.asarray(depth_m, np.float32).copy()
+    valid = np.isfinite(depth) & (depth > 0)
+    white = rng.standard_normal(depth.shape).astype(np.float32)
+    if config.depth_noise_correlation_px > 0:
+        white = cv2.GaussianBlur(white, (0, 0), config.depth_noise_correlation_px)
+        white /= white.std() + 1e-12
+    depth = depth + white * config.depth_sigma_per_m2 * np.where(valid, depth, 0.0) ** 2
+    if config.depth_unit_m > 0:
+        depth = np.round(depth / config.depth_unit_m) * config.depth_unit_m
+    filled = np.where(valid, depth_m, 0.0).astype(np.float32)
+    kernel = np.ones((3, 3), np.uint8)
+    local_max = cv2.dilate(filled, kernel)
+    local_min = cv2.erode(np.where(valid, filled, np.inf).astype(np.float32), kernel)
+    edge = (local_max - local_min) > config.edge_jump_m
+    lost = (edge & (rng.random(depth.shape) < config.edge_dropout)) | (
+        rng.random(depth.shape) < config.random_dropout)
+    depth[~valid | lost] = np.nan
+    return depth
+
+
+def noisy_color(rgba: np.ndarray, config: RgbdNoiseConfig, rng: np.random.Generator) -> np.ndarray:
+    out = np.asarray(rgba).copy()
+    noise = rng.normal(0.0, config.color_sigma, out[..., :3].shape)
+    out[..., :3] = np.clip(out[..., :3].astype(np.float32) + noise, 0, 255).astype(np.uint8)
+    return out
+
+
+def believed_camera_pose(X_WC: RigidTransform, config: HandEyeErrorConfig,
+                         seed: int) -> RigidTransform:
+    """The camera pose the pipeline believes: the true pose moved by a seeded offset of
+    ``config.translation_m`` along a random direction and ``config.rotation_deg`` about a random
+    axis, both in the camera frame (a hand-eye calibration that is good but not perfect)."""
+    rng = np.random.default_rng([seed, 0xCA11B])
+    direction = rng.standard_normal(3)
+    axis = rng.standard_normal(3)
+    X_CCb = RigidTransform(AngleAxis(np.deg2rad(config.rotation_deg), axis / np.linalg.norm(axis)),
+                           config.translation_m * direction / np.linalg.norm(direction))
+    return X_WC @ X_CCb
+
+
+class RgbdNoise(LeafSystem):
+    """Adds sensor noise to an RgbdSensor's images.
+
+    Inputs ``color_image_true`` (ImageRgba8U), ``depth_image_true`` (ImageDepth32F, metres).
+    Outputs ``rgb_image`` (ImageRgba8U), ``depth_image`` (ImageDepth32F, metres, NaN = missing).
+    """
+
+    def __init__(self, width: int, height: int, config: RgbdNoiseConfig, seed: int):
+        super().__init__()
+        self._config = config
+        self._seed = seed
+        self._color = self.DeclareAbstractInputPort(
+            "color_image_true", AbstractValue.Make(ImageRgba8U(width, height)))
+        self._depth = self.DeclareAbstractInputPort(
+            "depth_image_true", AbstractValue.Make(ImageDepth32F(width, height)))
+        self.DeclareAbstractOutputPort(
+            "rgb_image", lambda: AbstractValue.Make(ImageRgba8U(width, height)), self._calc_rgb)
+        self.DeclareAbstractOutputPort(
+            "depth_image", lambda: AbstractValue.Make(ImageDepth32F(width, height)),
+            self._calc_depth)
+
+    def _rng(self, context, stream: int) -> np.random.Generator:
+        return np.random.default_rng([self._seed, stream, int(round(context.get_time() * 1e6))])
+
+    def _calc_rgb(self, context, output) -> None:
+        image = output.get_mutable_value()
+        image.mutable_data[:] = noisy_color(self._color.Eval(context).data, self._config,
+                                            self._rng(context, 1))
+
+    def _calc_depth(self, context, output) -> None:
+        image = output.get_mutable_value()
+        image.mutable_data[:, :, 0] = noisy_depth(self._depth.Eval(context).data[:, :, 0],
+                                                  self._config, self._rng(context, 2))

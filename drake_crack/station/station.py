@@ -1,0 +1,228 @@
+"""The simulated inspection station: UR5 with a GelSight on a table, a cracked structure, a
+RealSense-like RGB-D camera, as one Drake Diagram.
+
+Exported ports are the contract the hardware station also satisfies:
+
+==========================  ======  =====================================================
+port                        dir     what flows (units, frame)
+==========================  ======  =====================================================
+``ur5.position``            input   commanded joint angles q (6, rad)
+``ur5.state_estimated``     output  [q (rad); v (rad/s)] (12)
+``ur5.wrench_measured``     output  [τ (N·m); f (N)] applied to the tool, about tool0, world
+``camera.rgb_image``        output  ImageRgba8U, 1280×720 by default
+``camera.depth_image``      output  ImageDepth32F, metres, aligned to rgb, NaN = missing
+``camera.X_WC_believed``    output  RigidTransform: the calibrated (not the true) camera pose
+``gelsight.height_map``     output  numpy (480, 640) float32, gel indentation in metres
+==========================  ======  =====================================================
+
+Simulation-only outputs: ``query_object``, ``body_poses``, ``contact_results``,
+``camera.X_WC_true``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.geometry import (AddContactMaterial, AddRigidHydroelasticProperties, Box,
+                              ClippingRange, ColorRenderCamera, DepthRange, DepthRenderCamera,
+                              LightParameter, MakeRenderEngineVtk, Meshcat, MeshcatVisualizer,
+                              MeshcatVisualizerParams, ProximityProperties, RenderCameraCore,
+                              RenderEngineVtkParams, Rgba, Role)
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.multibody.parsing import Parser
+from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
+from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains, WeldJoint
+from pydrake.systems.controllers import InverseDynamics
+from pydrake.systems.framework import Diagram, DiagramBuilder
+from pydrake.systems.primitives import ConstantValueSource, StateInterpolatorWithDiscreteDerivative
+from pydrake.systems.sensors import CameraInfo, RgbdSensor
+
+from drake_crack.scenario import CameraConfig, RtdeUr5, Scenario, SimUr5
+from drake_crack.station import gelsight, ur5
+from drake_crack.station.renderers import GEL_PROBE_RENDERER, SCENE_RENDERER
+from drake_crack.station.rgbd_noise import RgbdNoise, believed_camera_pose
+from drake_crack.station.structure_build import StructureFiles, structure_files
+from drake_crack.station.structure_spec import resolve_spec
+from drake_crack.station.wrist_wrench import WristWrenchSensor
+
+TABLE_FRICTION = 0.6
+
+
+def X_WS(scenario: Scenario, thickness_m: float) -> RigidTransform:
+    """Pose of the structure frame S (top-face centre) in the world: resting on the table."""
+    x, y = scenario.structure.position_xy_m
+    return RigidTransform(RotationMatrix.MakeZRotation(np.deg2rad(scenario.structure.yaw_deg)),
+                          [x, y, thickness_m])
+
+
+@dataclass(frozen=True)
+class StationInfo:
+    """What a caller needs to interpret the station's outputs."""
+
+    structure: StructureFiles
+    X_WS: RigidTransform
+    X_WC_true: RigidTransform
+    X_WC_believed: RigidTransform
+    camera_K: np.ndarray
+    webcam_K: np.ndarray
+
+
+def _add_table(plant: MultibodyPlant, scenario: Scenario) -> None:
+    table = scenario.table
+    size = table.size_m
+    X_WT = RigidTransform([table.center_xy_m[0], table.center_xy_m[1], -size[2] / 2])
+    box = Box(*size)
+    props = ProximityProperties()
+    AddContactMaterial(friction=CoulombFriction(TABLE_FRICTION, TABLE_FRICTION), properties=props)
+    AddRigidHydroelasticProperties(resolution_hint=0.05, properties=props)
+    plant.RegisterCollisionGeometry(plant.world_body(), X_WT, box, "table", props)
+    plant.RegisterVisualGeometry(plant.world_body(), X_WT, box, "table_visual",
+                                 np.array([*table.color, 1.0]))
+
+
+def _light(config) -> LightParameter:
+    return LightParameter(type=config.type, frame=config.frame, direction=config.direction,
+                          position=config.position, intensity=config.intensity,
+                          color=Rgba(*config.color, 1.0))
+
+
+def _camera_cores(camera: CameraConfig) -> tuple[ColorRenderCamera, DepthRenderCamera]:
+    info = CameraInfo(width=camera.width, height=camera.height, focal_x=camera.focal_x_px,
+                      focal_y=camera.focal_y_px, center_x=camera.center_x_px,
+                      center_y=camera.center_y_px)
+    core = RenderCameraCore(SCENE_RENDERER, info,
+                            ClippingRange(camera.clipping_near_m, camera.clipping_far_m),
+                            RigidTransform())
+    return (ColorRenderCamera(core, False),
+            DepthRenderCamera(core, DepthRange(camera.depth_min_m, camera.depth_max_m)))
+
+
+def _gel_probe_camera() -> DepthRenderCamera:
+    g = gelsight.GELSIGHT
+    # It must see surfaces pressed through the whole gel and the floor of a crack beyond the pad.
+    near = g.probe_distance_m - 2 * g.gel_thickness_m
+    far = g.probe_distance_m + 0.03
+    core = RenderCameraCore(GEL_PROBE_RENDERER, gelsight.gel_probe_camera_info(),
+                            ClippingRange(near, far), RigidTransform())
+    return DepthRenderCamera(core, DepthRange(near * 1.0001, far * 0.9999))
+
+
+def _configure_sim_arm(plant: MultibodyPlant, instance, arm: SimUr5) -> None:
+    actuator_of_joint = {plant.get_joint_actuator(JointActuatorIndex(k)).joint().index():
+                         plant.get_joint_actuator(JointActuatorIndex(k))
+                         for k in range(plant.num_actuators())}
+    for i, name in enumerate(ur5.JOINT_NAMES):
+        joint = plant.GetJointByName(name, instance)
+        actuator = actuator_of_joint[joint.index()]
+        actuator.set_controller_gains(PdControllerGains(p=arm.kp_Nm_per_rad[i],
+                                                        d=arm.kd_Nms_per_rad[i]))
+        joint.set_default_angle(arm.initial_q_rad[i])
+
+
+def station_info(scenario: Scenario) -> StationInfo:
+    """The structure's files and the poses and intrinsics the station is built with."""
+    spec = resolve_spec(scenario.structure.spec)
+    X_WC = scenario.camera.X_WC()
+    return StationInfo(
+        structure=structure_files(spec), X_WS=X_WS(scenario, spec.thickness_m), X_WC_true=X_WC,
+        X_WC_believed=believed_camera_pose(X_WC, scenario.camera.hand_eye_error,
+                                           scenario.random_seed),
+        camera_K=scenario.camera.K(), webcam_K=gelsight.webcam_K())
+
+
+def MakeInspectionStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagram:
+    """Builds the simulated station Diagram (named ``station``) for the scenario.
+
+    The arm driver must be ``!SimUr5``; the real arm (``!RtdeUr5``) is served by the hardware
+    station in ``hw_ur5_rtde``, which exports the same ports."""
+    if not isinstance(scenario.arm, SimUr5):
+        raise ValueError(f"arm: MakeInspectionStation simulates the arm and needs !SimUr5, got "
+                         f"!{type(scenario.arm).__name__}")
+    arm = scenario.arm
+    info = station_info(scenario)
+
+    builder = DiagramBuilder()
+    plant, scene_graph = AddMultibodyPlant(scenario.plant_config, builder)
+    parser = Parser(plant)
+    (ur5_instance,) = parser.AddModels(str(ur5.UR5_SDF_PATH))
+    (gelsight_instance,) = parser.AddModels(str(gelsight.GELSIGHT_SDF_PATH))
+    (structure_instance,) = parser.AddModels(str(info.structure.sdf))
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName(ur5.BASE_LINK, ur5_instance),
+                     RigidTransform(arm.base_position_m))
+    sensor_body = plant.GetBodyByName(gelsight.BODY_NAME, gelsight_instance)
+    mount = plant.AddJoint(WeldJoint(gelsight.MOUNT_JOINT,
+                                     plant.GetFrameByName(ur5.FLANGE_FRAME, ur5_instance),
+                                     sensor_body.body_frame(), RigidTransform()))
+    plant.WeldFrames(plant.world_frame(),
+                     plant.GetFrameByName("structure", structure_instance), info.X_WS)
+    _add_table(plant, scenario)
+    _configure_sim_arm(plant, ur5_instance, arm)
+    plant.Finalize()
+
+    scene_params = RenderEngineVtkParams(lights=[_light(l) for l in scenario.camera.lights])
+    scene_graph.AddRenderer(SCENE_RENDERER, MakeRenderEngineVtk(scene_params))
+    scene_graph.AddRenderer(GEL_PROBE_RENDERER,
+                            MakeRenderEngineVtk(RenderEngineVtkParams()))
+
+    # Arm: position commands → desired state for the plant's PD servo, plus gravity feed-forward.
+    interpolator = builder.AddNamedSystem(
+        "ur5.position_to_desired_state",
+        StateInterpolatorWithDiscreteDerivative(6, scenario.plant_config.time_step,
+                                                suppress_initial_transient=True))
+    builder.Connect(interpolator.get_output_port(),
+                    plant.get_desired_state_input_port(ur5_instance))
+    gravity = builder.AddNamedSystem(
+        "ur5.gravity_compensation",
+        InverseDynamics(plant, InverseDynamics.InverseDynamicsMode.kGravityCompensation))
+    builder.Connect(plant.get_state_output_port(), gravity.get_input_port_estimated_state())
+    builder.Connect(gravity.get_output_port_generalized_force(),
+                    plant.get_actuation_input_port(ur5_instance))
+    builder.ExportInput(interpolator.get_input_port(), "ur5.position")
+    builder.ExportOutput(plant.get_state_output_port(ur5_instance), "ur5.state_estimated")
+
+    wrench = builder.AddNamedSystem(
+        "ur5.wrist_wrench", WristWrenchSensor(plant, mount, sensor_body, arm.wrench_noise,
+                                              scenario.random_seed))
+    builder.Connect(plant.get_reaction_forces_output_port(), wrench.GetInputPort("reaction_forces"))
+    builder.Connect(plant.get_body_poses_output_port(), wrench.GetInputPort("body_poses"))
+    builder.ExportOutput(wrench.get_output_port(), "ur5.wrench_measured")
+
+    # RGB-D camera, fixed in the world.
+    camera = scenario.camera
+    color_camera, depth_camera = _camera_cores(camera)
+    rgbd = builder.AddNamedSystem("camera.rgbd_sensor", RgbdSensor(
+        scene_graph.world_frame_id(), info.X_WC_true, color_camera, depth_camera))
+    builder.Connect(scene_graph.get_query_output_port(), rgbd.query_object_input_port())
+    noise = builder.AddNamedSystem("camera.noise", RgbdNoise(
+        camera.width, camera.height, camera.noise, scenario.random_seed))
+    builder.Connect(rgbd.color_image_output_port(), noise.GetInputPort("color_image_true"))
+    builder.Connect(rgbd.depth_image_32F_output_port(), noise.GetInputPort("depth_image_true"))
+    builder.ExportOutput(noise.GetOutputPort("rgb_image"), "camera.rgb_image")
+    builder.ExportOutput(noise.GetOutputPort("depth_image"), "camera.depth_image")
+    believed = builder.AddNamedSystem("camera.calibration",
+                                      ConstantValueSource(AbstractValue.Make(info.X_WC_believed)))
+    builder.ExportOutput(believed.get_output_port(), "camera.X_WC_believed")
+    builder.ExportOutput(rgbd.body_pose_in_world_output_port(), "camera.X_WC_true")
+
+    # GelSight: the gel probed along the pad normal (see drake_crack.station.gelsight).
+    probe = builder.AddNamedSystem("gelsight.gel_probe", RgbdSensor(
+        plant.GetBodyFrameIdOrThrow(sensor_body.index()), gelsight.GELSIGHT.X_GV,
+        _gel_probe_camera()))
+    builder.Connect(scene_graph.get_query_output_port(), probe.query_object_input_port())
+    height = builder.AddNamedSystem("gelsight.height", gelsight.GelSightHeightMap())
+    builder.Connect(probe.depth_image_32F_output_port(), height.get_input_port())
+    builder.ExportOutput(height.get_output_port(), "gelsight.height_map")
+
+    builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
+    builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")
+    builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
+
+    if meshcat is not None:
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
+                                       MeshcatVisualizerParams(role=Role.kIllustration))
+
+    diagram = builder.Build()
+    diagram.set_name("station")
+    return diagram
