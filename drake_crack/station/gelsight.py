@@ -15,12 +15,15 @@ whatever rigid surface lies under each point *along the pad normal*. A depth cam
 origin would see down the walls of a crack (its rays fan out by up to 20° at the view's edge) and
 report them as contact. So the gel is probed by a nearly orthographic depth camera placed
 ``probe_distance_m`` behind the gel plane on the same axis, with its focal length scaled so that
-its pixel (u, v) looks at the same gel-plane point as webcam pixel (u, v) would on the undeformed
-gel (rays within 0.4° of the normal: a 1 mm press shows at most 7 µm of wall). The webcam itself
-sees the *indented* gel, nearer than Z_c where it is pressed, so the height field is then resampled
-through the webcam's pinhole (``webcam_view_of_gel``). The paper's flat-gel model, which maps every
-pixel to depth Z_c, therefore carries its real error of a few per cent of the offset from the
-optical axis at the press depth; the simulation does not hide it.
+its pixel (u, v) looks at the same gel-plane point as webcam pixel (u, v) does on the undeformed
+gel (rays within 0.4° of the normal: a 1 mm press shows at most 7 µm of wall).
+
+``gelsight.height_map`` is therefore the gel's indentation indexed by gel-plane point, in webcam
+pixels: pixel (u, v) ↔ gel point ``Z_c · K⁻¹ [u, v, 1]``. That is exactly the paper's flat-gel
+model. The real webcam sees the *indented* gel, nearer than Z_c, so a picture of it is magnified
+by Z_c / (Z_c − h) about the optical centre (≈ 2.5 % at a 0.5 mm press) and shows the gel pressed
+against crack walls; tactile image synthesis must apply that perspective, so that reconstruction
+through ``K`` and Z_c carries the model's real error.
 
 The paper's sensor (Yuan et al., as used by Jiang et al.): flat pad, view 14 mm × 10.5 mm, 30 Hz,
 20–30 µm resolution, 640×480 tactile images. Z_c (20 mm), the gel thickness (2.5 mm), the pad margin
@@ -170,33 +173,12 @@ def height_map_from_probe_depth(depth_m: np.ndarray,
     return np.clip(indentation, 0.0, geometry.gel_thickness_m).astype(np.float32)
 
 
-def webcam_view_of_gel(gel_height_m: np.ndarray, geometry: GelSightGeometry = GELSIGHT,
-                       iterations: int = 3) -> np.ndarray:
-    """Resamples a gel-plane height field (probe pixels) to what each webcam pixel sees.
-
-    Webcam pixel p looks along its ray and meets the gel where it is indented by h, at depth
-    Z_c − h; on the gel plane that is the point of probe pixel c + (p − c)(1 − h/Z_c). The
-    fixed point h = H(c + (p − c)(1 − h/Z_c)) is found by iteration (h ≪ Z_c: it settles in two or
-    three steps, also at the step at a crack edge)."""
-    K = webcam_K(geometry)
-    rows, cols = gel_height_m.shape
-    u, v = np.meshgrid(np.arange(cols, dtype=np.float32), np.arange(rows, dtype=np.float32))
-    cu, cv_ = np.float32(K[0, 2]), np.float32(K[1, 2])
-    gel = gel_height_m.astype(np.float32)
-    seen = gel
-    for _ in range(iterations):
-        scale = np.float32(1.0) - seen / np.float32(geometry.Z_c_m)
-        seen = cv2.remap(gel, cu + (u - cu) * scale, cv_ + (v - cv_) * scale,
-                         interpolation=cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
-    return seen
-
-
 class GelSightHeightMap(LeafSystem):
-    """Turns the gel-probe camera's depth render into the gel's height map as the webcam sees it.
+    """Turns the gel-probe camera's depth render into the gel's height map.
 
     Input ``probe_depth_image`` (ImageDepth32F, metres, z-depth from the gel-probe camera V).
     Output ``height_map`` (numpy float32 array, rows × cols of the webcam image, metres of gel
-    indentation along the pad normal at the gel point each webcam pixel sees; 0 = no contact).
+    indentation along the pad normal at gel-plane point ``Z_c · K⁻¹ [u, v, 1]``; 0 = no contact).
     """
 
     def __init__(self, geometry: GelSightGeometry = GELSIGHT):
@@ -211,8 +193,7 @@ class GelSightHeightMap(LeafSystem):
 
     def _calc_height_map(self, context, output) -> None:
         depth = self._depth.Eval(context).data[:, :, 0]
-        gel = height_map_from_probe_depth(depth, self._geometry)
-        output.set_value(webcam_view_of_gel(gel, self._geometry))
+        output.set_value(height_map_from_probe_depth(depth, self._geometry))
 
 
 def main() -> None:

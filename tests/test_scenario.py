@@ -1,0 +1,57 @@
+import numpy as np
+import pytest
+
+from drake_crack.paths import DIAGRAMS_DIR
+from drake_crack.scenario import (RtdeUr5, Scenario, ScenarioError, SimUr5, load_scenario)
+
+
+def test_default_and_hardware_scenarios_load_with_their_driver_tags():
+    sim = load_scenario(DIAGRAMS_DIR / "sim_default.yaml")
+    hw = load_scenario(DIAGRAMS_DIR / "hardware_ur5.yaml")
+    assert isinstance(sim.arm, SimUr5) and isinstance(hw.arm, RtdeUr5)
+    assert hw.arm.host in hw.arm.allowed_hosts
+    assert sim.structure.spec == "s06"
+    assert sim.plant_config.discrete_contact_approximation == "sap"
+
+
+def test_yaml_values_override_defaults():
+    scenario = load_scenario(data="random_seed: 7\ncamera:\n  noise:\n    color_sigma: 4.5\n")
+    assert scenario.random_seed == 7 and scenario.camera.noise.color_sigma == 4.5
+    assert scenario.camera.width == Scenario().camera.width
+
+
+@pytest.mark.parametrize("text, message", [
+    ("random_sed: 3", "random_sed: unknown key"),
+    ("camera:\n  noise:\n    colr_sigma: 1", "camera.noise.colr_sigma: unknown key"),
+    ("camera:\n  width: wide", "camera.width: must be int"),
+    ("contact_detector:\n  threshold_N: [5]", "contact_detector.threshold_N: must be float"),
+    ("camera:\n  lights:\n  - {intensity: bright}", "camera.lights[0].intensity: must be float"),
+    ("plant_config:\n  time_stp: 0.001", "plant_config.time_stp: unknown key"),
+    ("arm: !Ur10 {}", "arm: needs one of the tags !SimUr5, !RtdeUr5, got !Ur10"),
+    ("arm:\n  initial_q_rad: [0, 0, 0, 0, 0, 0]", "arm: needs one of the tags"),
+    ("arm: !SimUr5\n  initial_q_rad: [0, 0]", "arm.initial_q_rad: needs 6 numbers"),
+    ("arm: !RtdeUr5\n  host: 10.0.0.5", "arm.host: '10.0.0.5' is not in arm.allowed_hosts"),
+    ("camera:\n  look_at_m: [0.5, 0.0, 0.33]", "camera.look_at_m: equals camera.position_m"),
+    ("contact_detector:\n  threshold_N: 30.0", "contact_detector: needs 0 < threshold_N"),
+    ("camera: [1, 2", "not valid YAML"),
+])
+def test_bad_scenarios_fail_naming_the_key(text, message):
+    with pytest.raises(ScenarioError) as error:
+        load_scenario(data=text)
+    assert message in str(error.value)
+
+
+def test_missing_scenario_file_is_a_clear_error(tmp_path):
+    with pytest.raises(ScenarioError, match="scenario file not found"):
+        load_scenario(tmp_path / "nope.yaml")
+
+
+def test_camera_pose_looks_at_its_target_with_the_requested_image_up():
+    camera = Scenario().camera
+    X_WC = camera.X_WC()
+    R = X_WC.rotation().matrix()
+    to_target = np.asarray(camera.look_at_m) - np.asarray(camera.position_m)
+    np.testing.assert_allclose(R[:, 2], to_target / np.linalg.norm(to_target), atol=1e-12)
+    # Image rows grow downwards: −y_C leans towards image_up_W.
+    assert -R[:, 1] @ np.asarray(camera.image_up_W) > 0.9
+    np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)

@@ -1,0 +1,183 @@
+import cv2
+import numpy as np
+import pytest
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
+from shapely.geometry import LineString, Point
+
+from conftest import Q_ABOVE_TABLE, solve_pad_pose
+from drake_crack.scenario import HandEyeErrorConfig, RgbdNoiseConfig, load_scenario
+from drake_crack.station import gelsight
+from drake_crack.station.projection import polygon_mask, project_points
+from drake_crack.station.rgbd_noise import RgbdNoise, believed_camera_pose, noisy_depth
+from drake_crack.station.station import MakeInspectionStation, station_info
+from drake_crack.station.structure_spec import DEFAULT_NAMES, resolve_spec
+
+CONTRACT_INPUTS = {"ur5.position"}
+CONTRACT_OUTPUTS = {"ur5.state_estimated", "ur5.wrench_measured", "camera.rgb_image",
+                    "camera.depth_image", "camera.X_WC_believed", "gelsight.height_map"}
+
+
+@pytest.fixture(scope="module")
+def station():
+    scenario = load_scenario()
+    return scenario, MakeInspectionStation(scenario), station_info(scenario)
+
+
+def test_station_exports_the_hardware_contract(station):
+    _, diagram, _ = station
+    inputs = {diagram.get_input_port(i).get_name() for i in range(diagram.num_input_ports())}
+    outputs = {diagram.get_output_port(i).get_name() for i in range(diagram.num_output_ports())}
+    assert inputs == CONTRACT_INPUTS
+    assert CONTRACT_OUTPUTS <= outputs
+
+
+def test_holds_position_for_one_second_with_small_wrench(station):
+    scenario, diagram, _ = station
+    context = diagram.CreateDefaultContext()
+    q_home = np.asarray(scenario.arm.initial_q_rad)
+    diagram.GetInputPort("ur5.position").FixValue(context, q_home)
+    Simulator(diagram, context).AdvanceTo(1.0)
+    state = diagram.GetOutputPort("ur5.state_estimated").Eval(context)
+    assert np.abs(state[:6] - q_home).max() < 1e-4
+    assert np.abs(state[6:]).max() < 1e-3
+    # The sensor's weight is tared: at rest only noise remains (σ 0.5 N per axis).
+    force = diagram.GetOutputPort("ur5.wrench_measured").Eval(context)[3:]
+    assert np.linalg.norm(force) < 2.5
+
+
+def test_believed_camera_pose_is_off_by_the_configured_hand_eye_error(station):
+    _, diagram, info = station
+    context = diagram.CreateDefaultContext()
+    X_believed = diagram.GetOutputPort("camera.X_WC_believed").Eval(context)
+    X_err = info.X_WC_true.inverse() @ X_believed
+    assert np.linalg.norm(X_err.translation()) == pytest.approx(0.001, rel=1e-9)
+    angle = np.rad2deg(X_err.rotation().ToAngleAxis().angle())
+    assert angle == pytest.approx(0.3, rel=1e-6)
+    other = believed_camera_pose(info.X_WC_true, HandEyeErrorConfig(), seed=1)
+    assert not np.allclose(other.translation(), X_believed.translation())
+
+
+def _camera_gray(name: str):
+    scenario = load_scenario()
+    scenario.structure.spec = name
+    diagram = MakeInspectionStation(scenario)
+    context = diagram.CreateDefaultContext()
+    diagram.GetInputPort("ur5.position").FixValue(context, scenario.arm.initial_q_rad)
+    rgb = diagram.GetOutputPort("camera.rgb_image").Eval(context).data
+    return rgb[..., :3].astype(np.float32).mean(axis=2), station_info(scenario)
+
+
+@pytest.mark.parametrize("name", DEFAULT_NAMES)
+def test_camera_image_shows_each_real_crack_darker_than_its_surroundings(name):
+    gray, info = _camera_gray(name)
+    spec = resolve_spec(name)
+    X_CS = info.X_WC_true.inverse() @ info.X_WS
+    marks = [m.outline().buffer(0.001) for m in (*spec.cracks, *spec.fakes)]
+    part = spec.part_outline().buffer(-0.002)
+
+    def sample(points):
+        p_S = np.column_stack([points, np.zeros(len(points))])
+        uv = project_points(X_CS.multiply(p_S.T).T, info.camera_K).astype(np.float32)
+        return cv2.remap(gray, uv[:, :1], uv[:, 1:], cv2.INTER_LINEAR).ravel()
+
+    for i, crack in enumerate(spec.cracks):
+        line = LineString(crack.points_m)
+        s = np.arange(0.0, line.length, 0.0005)
+        centre = np.array([line.interpolate(x).coords[0] for x in s])
+        tangent = np.gradient(centre, axis=0)
+        normal = np.column_stack([-tangent[:, 1], tangent[:, 0]])
+        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        offset = crack.widths_m.max() / 2 + 0.002
+        around = np.concatenate([centre + offset * normal, centre - offset * normal])
+        around = np.array([p for p in around if part.contains(Point(p))
+                           and not any(m.contains(Point(p)) for m in marks)])
+        inside, outside = np.median(sample(centre)), np.median(sample(around))
+        assert inside < 0.75 * outside, f"{name} crack {i}: {inside:.0f} vs {outside:.0f}"
+
+
+def _press(diagram, info, p_S, depth_m, seconds=0.4):
+    """Holds the pad face at p_S (structure frame) pushed depth_m into the part."""
+    plant = diagram.GetSubsystemByName("plant")
+    p_WF = info.X_WS.multiply(np.array([p_S[0], p_S[1], -depth_m]))
+    q = solve_pad_pose(plant, p_WF, Q_ABOVE_TABLE)
+    context = diagram.CreateDefaultContext()
+    plant.SetPositions(plant.GetMyMutableContextFromRoot(context), q)
+    diagram.GetInputPort("ur5.position").FixValue(context, q)
+    Simulator(diagram, context).AdvanceTo(seconds)
+    return plant, context
+
+
+def test_pressing_1mm_gives_normal_force_and_a_height_map_matching_the_gap(station):
+    _, diagram, info = station
+    gt = info.structure.load_ground_truth()
+    crack = max(gt["real_cracks"], key=lambda c: c["length_m"])
+    line = LineString(crack["centreline_m"])
+    plant, context = _press(diagram, info, line.interpolate(0.5, normalized=True).coords[0],
+                            0.001)
+    body = plant.GetBodyByName(gelsight.BODY_NAME)
+    X_WG = body.EvalPoseInWorld(plant.GetMyContextFromRoot(context))
+    pad_normal_W = X_WG.rotation().col(2)
+    force = diagram.GetOutputPort("ur5.wrench_measured").Eval(context)[3:]
+    press_force = -force @ pad_normal_W       # the plate pushes the pad back towards the flange
+    lateral = np.linalg.norm(force + press_force * pad_normal_W)
+    assert press_force > 3.0 and lateral < press_force, (press_force, lateral)
+
+    height = diagram.GetOutputPort("gelsight.height_map").Eval(context)
+    X_CS = (X_WG @ gelsight.GELSIGHT.X_GC).inverse() @ info.X_WS
+    gap = polygon_mask([{"exterior": r["exterior"], "interiors": r["interiors"]}
+                        for r in gt["gap_regions"]], X_CS, info.webcam_K, height.shape,
+                       plane_depth_m=gelsight.GELSIGHT.Z_c_m)
+    no_contact = height <= 0.0
+    iou = (gap & no_contact).sum() / (gap | no_contact).sum()
+    assert 0.02 < gap.mean() < 0.9 and iou >= 0.9, iou
+    # Where there is contact the indentation is about the press depth (the arm gives a little).
+    assert 0.0006 < np.median(height[~no_contact]) <= 0.001 + 1e-5
+
+
+def test_pressing_flat_surface_is_contact_everywhere(station):
+    _, diagram, info = station
+    spec = resolve_spec(info.structure.name)
+    far = [m.outline().buffer(0.012) for m in (*spec.cracks, *spec.fakes)]
+    sx, sy, _ = spec.size_m
+    candidates = [(x, y) for x in np.linspace(-sx / 3, sx / 3, 7) for y in np.linspace(-sy / 3, sy / 3, 5)]
+    point = next(p for p in candidates if not any(f.contains(Point(p)) for f in far))
+    _, context = _press(diagram, info, point, 0.0005)
+    height = diagram.GetOutputPort("gelsight.height_map").Eval(context)
+    assert (height > 0).mean() > 0.99
+
+
+def test_depth_noise_grows_with_distance_and_edges_lose_depth():
+    config = RgbdNoiseConfig()
+    rng = np.random.default_rng(0)
+    flat_near = np.full((200, 200), 0.3, np.float32)
+    flat_far = np.full((200, 200), 1.0, np.float32)
+    sigma_near = np.nanstd(noisy_depth(flat_near, config, rng))
+    sigma_far = np.nanstd(noisy_depth(flat_far, config, rng))
+    assert sigma_far > 5 * sigma_near
+    assert sigma_far == pytest.approx(config.depth_sigma_per_m2 * 1.0, rel=0.25)
+    step = flat_near.copy()
+    step[:, 100:] = 0.35
+    noisy = noisy_depth(step, config, rng)
+    edge_lost = np.isnan(noisy[:, 99:101]).mean()
+    assert edge_lost == pytest.approx(config.edge_dropout, abs=0.1)
+    assert np.isnan(noisy[:, 20:80]).mean() < 0.01
+    far_out = step.copy()
+    far_out[:10] = np.inf
+    assert np.isnan(noisy_depth(far_out, config, rng)[:10]).all()
+
+
+def test_rgbd_noise_system_is_repeatable_at_a_time_and_changes_between_captures():
+    system = RgbdNoise(64, 48, RgbdNoiseConfig(), seed=3)
+    context = system.CreateDefaultContext()
+    color = ImageRgba8U(64, 48)
+    color.mutable_data[:] = 128
+    depth = ImageDepth32F(64, 48)
+    depth.mutable_data[:] = 0.4
+    system.GetInputPort("color_image_true").FixValue(context, color)
+    system.GetInputPort("depth_image_true").FixValue(context, depth)
+    first = system.GetOutputPort("rgb_image").Eval(context).data.copy()
+    assert np.array_equal(first, system.GetOutputPort("rgb_image").Eval(context).data)
+    assert 1.0 < first[..., :3].astype(float).std() < 3.0
+    context.SetTime(0.5)
+    assert not np.array_equal(first, system.GetOutputPort("rgb_image").Eval(context).data)

@@ -1,0 +1,190 @@
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+import yaml
+from shapely.geometry import Point
+from shapely.ops import unary_union
+
+from conftest import first_hit_z, read_obj
+from drake_crack.station.structure_build import (build_structure, check_watertight, crack_regions,
+                                                 render_texture, TEXTURE_PX_PER_M, BAND_PX,
+                                                 build_mesh, TriMesh)
+from drake_crack.station.structure_spec import (DEFAULT_NAMES, StructureSpecError, parse_spec,
+                                                random_spec, resolve_spec)
+
+SPEC = {
+    "name": "t01", "size": [0.15, 0.10, 0.012], "color": [0.78, 0.76, 0.72],
+    "cracks": [{"points": [[-0.05, 0.0], [-0.02, 0.004], [0.01, -0.002]], "width": 0.0015,
+                "depth": 0.012},
+               {"points": [[0.02, -0.03], [0.05, -0.02]], "width": [0.001, 0.002],
+                "depth": 0.004}],
+    "fakes": [{"points": [[0.02, 0.03], [0.06, 0.028]], "width": 0.002,
+               "color": [0.1, 0.1, 0.1]}],
+}
+
+
+@pytest.fixture(scope="module", params=DEFAULT_NAMES)
+def built_default(request, tmp_path_factory):
+    spec = resolve_spec(request.param)
+    return spec, build_structure(spec, tmp_path_factory.mktemp(request.param))
+
+
+def test_ten_defaults_five_without_and_five_with_fakes():
+    specs = [resolve_spec(n) for n in DEFAULT_NAMES]
+    assert [len(s.fakes) > 0 for s in specs] == [False] * 5 + [True] * 5
+    assert all(len(s.cracks) >= 1 for s in specs)
+
+
+def test_default_obj_is_watertight_with_normals_and_texture_coordinates(built_default):
+    spec, files = built_default
+    vertices, faces = read_obj(files.obj)
+    mesh = TriMesh(vertices, faces, np.zeros((len(faces), 3)), np.zeros((len(faces), 3, 2)))
+    check_watertight(mesh)
+    text = files.obj.read_text()
+    assert "\nvn " in text and "\nvt " in text and "mtllib" in text
+    # The enclosed volume is the part less the cut gaps.
+    expected = np.prod(spec.size_m) - sum(r.area * d for r, d in crack_regions(spec))
+    assert mesh.volume_m3() == pytest.approx(expected, rel=1e-6)
+
+
+def test_default_ground_truth_matches_geometry(built_default):
+    spec, files = built_default
+    vertices, faces = read_obj(files.obj)
+    gt = json.loads(files.ground_truth.read_text())
+    assert len(gt["real_cracks"]) == len(spec.cracks) and len(gt["fakes"]) == len(spec.fakes)
+    for crack in gt["real_cracks"]:
+        line = np.array(crack["centreline_m"])
+        # A ray cast down onto the centreline finds no top surface: it falls into the gap.
+        samples = np.concatenate([np.linspace(a, b, 5, endpoint=False)
+                                  for a, b in zip(line[:-1], line[1:])])
+        z = first_hit_z(vertices, faces, samples)
+        expected_floor = -crack["depth_m"] if not crack["through"] else np.nan
+        assert np.all(np.isnan(z) | (z < -1e-6)), crack["id"]
+        if crack["through"]:
+            assert np.all(np.isnan(z)), crack["id"]
+        else:
+            np.testing.assert_allclose(z, expected_floor, atol=1e-7)
+    # Away from every crack outline the ray meets the top face (painted fakes are flat).
+    gaps = unary_union([c.outline() for c in spec.cracks]).buffer(0.001)
+    rng = np.random.default_rng(0)
+    sx, sy, _ = spec.size_m
+    points = rng.uniform([-sx / 2 + 0.001, -sy / 2 + 0.001], [sx / 2 - 0.001, sy / 2 - 0.001],
+                         (200, 2))
+    points = np.array([p for p in points if not gaps.contains(Point(p))])
+    fake_points = np.concatenate([np.array(f["centreline_m"]) for f in gt["fakes"]] or
+                                 [np.zeros((0, 2))])
+    z = first_hit_z(vertices, faces, np.concatenate([points, fake_points]))
+    np.testing.assert_allclose(z, 0.0, atol=1e-9)
+
+
+def test_gap_is_cut_where_the_spec_says_and_fakes_are_only_paint(tmp_path):
+    spec = parse_spec(SPEC)
+    files = build_structure(spec, tmp_path)
+    vertices, faces = read_obj(files.obj)
+    z = first_hit_z(vertices, faces, np.array([[-0.02, 0.004], [0.035, -0.025], [0.04, 0.029]]))
+    assert np.isnan(z[0])                       # through crack: no surface at all
+    assert z[1] == pytest.approx(-0.004)        # partial crack: the floor at its depth
+    assert z[2] == pytest.approx(0.0)           # painted fake: the top face
+    texture = render_texture(spec).astype(float).mean(axis=2)
+    row = int(round((0.05 - 0.029) * TEXTURE_PX_PER_M))
+    col = int(round((0.04 + 0.075) * TEXTURE_PX_PER_M))
+    assert texture[row, col] < 0.3 * texture[row - 60, col]      # the paint is dark
+    assert texture.shape[0] == int(round(0.10 * TEXTURE_PX_PER_M)) + BAND_PX
+    assert files.sdf.exists() and files.texture.exists()
+    assert yaml.safe_load((tmp_path / "t01.yaml").read_text())["name"] == "t01"
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda s: s["cracks"][0].update(width=-0.001), "cracks[0].width"),
+    (lambda s: s["cracks"][1].update(width=[0.001, -0.002]), "cracks[1].width[1]"),
+    (lambda s: s["cracks"][1].update(width=[0.001]), "cracks[1].width"),
+    (lambda s: s["cracks"][0].update(points=[[-0.05, 0.0], [0.0, 0.0], [-0.02, 0.01],
+                                             [-0.02, -0.01]]), "cracks[0].points"),
+    (lambda s: s["cracks"][0].update(points=[[-0.05, 0.0], [0.2, 0.0]]), "cracks[0].points"),
+    (lambda s: s["fakes"][0].update(points=[[0.02, 0.03], [0.074, 0.03]]), "fakes[0].points"),
+    (lambda s: s["cracks"][0].update(depth=0.0), "cracks[0].depth"),
+    (lambda s: s["cracks"][0].update(colour=1), "cracks[0].colour"),
+    (lambda s: s.update(size=[0.15, 0.1]), "size"),
+    (lambda s: s.update(color=[1.2, 0.5, 0.5]), "color[0]"),
+    (lambda s: s.pop("name"), "name"),
+    (lambda s: s["fakes"][0].pop("color"), "fakes[0].color"),
+])
+def test_bad_specs_fail_naming_the_field(change, field):
+    spec = json.loads(json.dumps(SPEC))
+    change(spec)
+    with pytest.raises(StructureSpecError) as error:
+        parse_spec(spec)
+    assert str(error.value).startswith(field + ":"), str(error.value)
+
+
+def test_touching_cracks_must_share_a_depth():
+    spec = json.loads(json.dumps(SPEC))
+    spec["cracks"][1] = {"points": [[-0.02, 0.004], [-0.02, 0.03]], "width": 0.001,
+                         "depth": 0.003}
+    with pytest.raises(StructureSpecError, match=r"^cracks\[1\]\.depth:"):
+        parse_spec(spec)
+
+
+def test_resolve_accepts_a_default_name_or_a_path(tmp_path):
+    assert resolve_spec("s03").name == "s03"
+    path = tmp_path / "mine.yaml"
+    path.write_text(yaml.safe_dump(SPEC))
+    assert resolve_spec(str(path)).name == "t01"
+    with pytest.raises(StructureSpecError, match="neither a default structure"):
+        resolve_spec("s99")
+    with pytest.raises(StructureSpecError, match="not found"):
+        resolve_spec(str(tmp_path / "missing.yaml"))
+
+
+@pytest.mark.parametrize("seed", range(12))
+def test_random_specs_are_valid_and_within_ranges(seed):
+    spec = random_spec(1000 + seed)
+    assert 1 <= len(spec.cracks) and len(spec.fakes) <= 3
+    for mark in (*spec.cracks, *spec.fakes):
+        assert np.all((mark.widths_m >= 0.0005 - 1e-9) & (mark.widths_m <= 0.003 + 1e-9))
+    mesh = build_mesh(spec)
+    check_watertight(mesh)
+    assert random_spec(1000 + seed).to_yaml() == spec.to_yaml()     # deterministic per seed
+
+
+def test_random_structures_cover_branched_curved_and_straight_cracks():
+    kinds = set()
+    for seed in range(1000, 1040):
+        spec = random_spec(seed)
+        regions = crack_regions(spec)
+        if len(regions) < len(spec.cracks):
+            kinds.add("branched")
+        for crack in spec.cracks:
+            # Straight cracks zig-zag about their chord only by the fracture jitter.
+            p, a, b = crack.points_m, crack.points_m[0], crack.points_m[-1]
+            t = (b - a) / np.linalg.norm(b - a)
+            off_chord = np.abs((p - a) @ np.array([-t[1], t[0]])).max()
+            if off_chord < 0.0025:
+                kinds.add("straight")
+            elif off_chord > 0.004:
+                kinds.add("curved")
+    assert kinds == {"branched", "curved", "straight"}
+    assert random_spec(1001, with_fakes=False).fakes == ()
+    assert len(random_spec(1001, with_fakes=True).fakes) >= 1
+
+
+def test_cli_builds_a_spec_and_a_random_structure(tmp_path):
+    spec_path = tmp_path / "spec.yaml"
+    spec_path.write_text(yaml.safe_dump(SPEC))
+    run = lambda *args: subprocess.run([sys.executable, "-m", "drake_crack.cli", *args],
+                                       capture_output=True, text=True)
+    done = run("make-structure", str(spec_path), "--out", str(tmp_path / "a"))
+    assert done.returncode == 0, done.stderr
+    assert {"t01.obj", "t01.mtl", "t01_texture.png", "t01.sdf", "ground_truth.json"} <= {
+        p.name for p in (tmp_path / "a").iterdir()}
+    done = run("random-structure", "--seed", "1234", "--out", str(tmp_path / "b"))
+    assert done.returncode == 0, done.stderr
+    assert (tmp_path / "b" / "ground_truth.json").exists()
+    bad = json.loads(json.dumps(SPEC))
+    bad["cracks"][0]["width"] = -1
+    spec_path.write_text(yaml.safe_dump(bad))
+    done = run("make-structure", str(spec_path), "--out", str(tmp_path / "c"))
+    assert done.returncode == 2 and "cracks[0].width: must be > 0" in done.stderr
