@@ -32,6 +32,10 @@ camera:
   hand_eye_error:
     translation_m: 0.001
     rotation_deg: 0.3
+gelsight:
+  mount_error:                     # true sensor pose on the flange vs the CAD pose believed
+    translation_m: 0.0003
+    rotation_deg: 0.3
 arm: !SimUr5
   initial_q_rad: [2.24, -1.9, 1.9, -1.57, -1.57, 0.0]
   wrench_noise:

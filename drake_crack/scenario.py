@@ -21,7 +21,7 @@ from typing import Union
 import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.math import RigidTransform, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from drake_crack.paths import DIAGRAMS_DIR
@@ -86,9 +86,9 @@ class RgbdNoiseConfig:
 
 
 @dataclass
-class HandEyeErrorConfig:
-    """How far the pose the pipeline believes for the camera is from the true one: a seeded offset
-    of this translation (m) along a random direction and this rotation (deg) about a random axis."""
+class PoseErrorConfig:
+    """How far a calibrated pose the pipeline believes is from the true one: a seeded offset of
+    this translation (m) along a random direction and this rotation (deg) about a random axis."""
 
     translation_m: float = 0.001
     rotation_deg: float = 0.3
@@ -117,7 +117,7 @@ class CameraConfig:
     depth_min_m: float = 0.28
     depth_max_m: float = 3.0
     noise: RgbdNoiseConfig = field(default_factory=RgbdNoiseConfig)
-    hand_eye_error: HandEyeErrorConfig = field(default_factory=HandEyeErrorConfig)
+    hand_eye_error: PoseErrorConfig = field(default_factory=PoseErrorConfig)
     lights: list[LightConfig] = field(default_factory=lambda: [
         LightConfig(),
         LightConfig(type="point", frame="camera", direction=[0.0, 0.0, 1.0], intensity=0.15),
@@ -141,6 +141,18 @@ class CameraConfig:
         return np.array([[self.focal_x_px, 0.0, self.center_x_px],
                          [0.0, self.focal_y_px, self.center_y_px],
                          [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class GelSightConfig:
+    """The GelSight on the flange. Its geometry and intrinsics are fixed by the sensor
+    (``drake_crack.station.gelsight.GELSIGHT``); what varies per set-up is how well its mount is
+    known: the true sensor pose on the flange differs from the CAD pose the reconstruction
+    believes by ``mount_error`` (default 0.3 mm / 0.3°: a printed mount after a touch-probe
+    calibration — our estimate, not a vendor figure)."""
+
+    mount_error: PoseErrorConfig = field(
+        default_factory=lambda: PoseErrorConfig(translation_m=0.0003, rotation_deg=0.3))
 
 
 @dataclass
@@ -225,6 +237,7 @@ class Scenario:
     structure: StructureConfig = field(default_factory=StructureConfig)
     table: TableConfig = field(default_factory=TableConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
+    gelsight: GelSightConfig = field(default_factory=GelSightConfig)
     arm: ArmDriver = field(default_factory=SimUr5)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     motion: MotionLimits = field(default_factory=MotionLimits)
@@ -388,11 +401,3 @@ def load_scenario(path: Union[str, Path, None] = None, data: Union[str, None] = 
     except ScenarioError as e:
         raise ScenarioError(f"{where}: {e}") from None
 
-
-def with_overrides(scenario: Scenario, **changes) -> Scenario:
-    """A copy of the scenario with top-level fields replaced (e.g. ``random_seed``)."""
-    return validate(dataclasses.replace(scenario, **changes))
-
-
-def rpy_deg(X: RigidTransform) -> np.ndarray:
-    return np.rad2deg(RollPitchYaw(X.rotation()).vector())

@@ -6,16 +6,18 @@ from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 from shapely.geometry import LineString, Point
 
 from conftest import Q_ABOVE_TABLE, solve_pad_pose
-from drake_crack.scenario import HandEyeErrorConfig, RgbdNoiseConfig, load_scenario
+from drake_crack.scenario import PoseErrorConfig, RgbdNoiseConfig, load_scenario
 from drake_crack.station import gelsight
 from drake_crack.station.projection import polygon_mask, project_points
-from drake_crack.station.rgbd_noise import RgbdNoise, believed_camera_pose, noisy_depth
+from drake_crack.station.calibration import CAMERA_STREAM, pose_error
+from drake_crack.station.rgbd_noise import RgbdNoise, noisy_depth
 from drake_crack.station.station import MakeInspectionStation, station_info
 from drake_crack.station.structure_spec import DEFAULT_NAMES, resolve_spec
 
 CONTRACT_INPUTS = {"ur5.position"}
 CONTRACT_OUTPUTS = {"ur5.state_estimated", "ur5.wrench_measured", "camera.rgb_image",
-                    "camera.depth_image", "camera.X_WC_believed", "gelsight.height_map"}
+                    "camera.depth_image", "camera.X_WC_believed", "gelsight.height_map",
+                    "gelsight.X_EC_believed"}
 
 
 @pytest.fixture(scope="module")
@@ -54,8 +56,26 @@ def test_believed_camera_pose_is_off_by_the_configured_hand_eye_error(station):
     assert np.linalg.norm(X_err.translation()) == pytest.approx(0.001, rel=1e-9)
     angle = np.rad2deg(X_err.rotation().ToAngleAxis().angle())
     assert angle == pytest.approx(0.3, rel=1e-6)
-    other = believed_camera_pose(info.X_WC_true, HandEyeErrorConfig(), seed=1)
+    other = info.X_WC_true @ pose_error(PoseErrorConfig(), seed=1, stream=CAMERA_STREAM)
     assert not np.allclose(other.translation(), X_believed.translation())
+
+
+def test_gelsight_is_mounted_off_its_believed_pose_by_the_mount_error(station):
+    scenario, diagram, info = station
+    plant = diagram.GetSubsystemByName("plant")
+    context = plant.CreateDefaultContext()
+    X_EC_true = plant.GetFrameByName(gelsight.WEBCAM_FRAME).CalcPose(
+        context, plant.GetFrameByName("tool0"))
+    X_EC_believed = diagram.GetOutputPort("gelsight.X_EC_believed").Eval(
+        diagram.CreateDefaultContext())
+    X_err = X_EC_believed.inverse() @ X_EC_true
+    error = scenario.gelsight.mount_error
+    # The offset is applied at the mount, so at the webcam it is the same rotation and a
+    # translation no larger than the mount's plus the rotation's lever arm.
+    angle = np.rad2deg(X_err.rotation().ToAngleAxis().angle())
+    assert angle == pytest.approx(error.rotation_deg, rel=1e-6)
+    lever = np.deg2rad(error.rotation_deg) * gelsight.GELSIGHT.X_GC.translation()[2]
+    assert 0 < np.linalg.norm(X_err.translation()) <= error.translation_m + lever + 1e-12
 
 
 def _camera_gray(name: str):

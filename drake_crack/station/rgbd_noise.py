@@ -1,4 +1,4 @@
-"""RealSense D435i-like noise on rendered RGB-D images, and the hand-eye calibration error.
+"""RealSense D435i-like noise on rendered RGB-D images.
 
 The renderer gives perfect images; a real D435i does not. The model (parameters in
 ``scenario.RgbdNoiseConfig``): depth noise σ(z) = c·z², spatially correlated like stereo matching
@@ -13,13 +13,11 @@ from __future__ import annotations
 
 import cv2
 import numpy as np
-from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.common.value import AbstractValue
-from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageDepth32F, ImageRgba8U
 
-from drake_crack.scenario import HandEyeErrorConfig, RgbdNoiseConfig
+from drake_crack.scenario import RgbdNoiseConfig
 
 
 def noisy_depth(depth_m: np.ndarray, config: RgbdNoiseConfig,
@@ -50,19 +48,6 @@ def noisy_color(rgba: np.ndarray, config: RgbdNoiseConfig, rng: np.random.Genera
     noise = rng.normal(0.0, config.color_sigma, out[..., :3].shape)
     out[..., :3] = np.clip(out[..., :3].astype(np.float32) + noise, 0, 255).astype(np.uint8)
     return out
-
-
-def believed_camera_pose(X_WC: RigidTransform, config: HandEyeErrorConfig,
-                         seed: int) -> RigidTransform:
-    """The camera pose the pipeline believes: the true pose moved by a seeded offset of
-    ``config.translation_m`` along a random direction and ``config.rotation_deg`` about a random
-    axis, both in the camera frame (a hand-eye calibration that is good but not perfect)."""
-    rng = np.random.default_rng([seed, 0xCA11B])
-    direction = rng.standard_normal(3)
-    axis = rng.standard_normal(3)
-    X_CCb = RigidTransform(AngleAxis(np.deg2rad(config.rotation_deg), axis / np.linalg.norm(axis)),
-                           config.translation_m * direction / np.linalg.norm(direction))
-    return X_WC @ X_CCb
 
 
 class RgbdNoise(LeafSystem):

@@ -8,11 +8,12 @@ port                        dir     what flows (units, frame)
 ==========================  ======  =====================================================
 ``ur5.position``            input   commanded joint angles q (6, rad)
 ``ur5.state_estimated``     output  [q (rad); v (rad/s)] (12)
-``ur5.wrench_measured``     output  [τ (N·m); f (N)] applied to the tool, about tool0, world
+``ur5.wrench_measured``     output  [τ (N·m); f (N)] applied to the tool, about its mount, world
 ``camera.rgb_image``        output  ImageRgba8U, 1280×720 by default
 ``camera.depth_image``      output  ImageDepth32F, metres, aligned to rgb, NaN = missing
 ``camera.X_WC_believed``    output  RigidTransform: the calibrated (not the true) camera pose
 ``gelsight.height_map``     output  numpy (480, 640) float32, gel indentation in metres
+``gelsight.X_EC_believed``  output  RigidTransform: webcam C in the flange E, as calibrated
 ==========================  ======  =====================================================
 
 Simulation-only outputs: ``query_object``, ``body_poses``, ``contact_results``,
@@ -42,7 +43,8 @@ from pydrake.systems.sensors import CameraInfo, RgbdSensor
 from drake_crack.scenario import CameraConfig, RtdeUr5, Scenario, SimUr5
 from drake_crack.station import gelsight, ur5
 from drake_crack.station.renderers import GEL_PROBE_RENDERER, SCENE_RENDERER
-from drake_crack.station.rgbd_noise import RgbdNoise, believed_camera_pose
+from drake_crack.station.calibration import CAMERA_STREAM, GELSIGHT_MOUNT_STREAM, pose_error
+from drake_crack.station.rgbd_noise import RgbdNoise
 from drake_crack.station.structure_build import StructureFiles, structure_files
 from drake_crack.station.structure_spec import resolve_spec
 from drake_crack.station.wrist_wrench import WristWrenchSensor
@@ -65,6 +67,8 @@ class StationInfo:
     X_WS: RigidTransform
     X_WC_true: RigidTransform
     X_WC_believed: RigidTransform
+    X_EG_true: RigidTransform          # GelSight body G on the flange E, as mounted
+    X_EC_believed: RigidTransform      # webcam C on the flange E, as the pipeline believes
     camera_K: np.ndarray
     webcam_K: np.ndarray
 
@@ -125,10 +129,12 @@ def station_info(scenario: Scenario) -> StationInfo:
     """The structure's files and the poses and intrinsics the station is built with."""
     spec = resolve_spec(scenario.structure.spec)
     X_WC = scenario.camera.X_WC()
+    seed = scenario.random_seed
     return StationInfo(
         structure=structure_files(spec), X_WS=X_WS(scenario, spec.thickness_m), X_WC_true=X_WC,
-        X_WC_believed=believed_camera_pose(X_WC, scenario.camera.hand_eye_error,
-                                           scenario.random_seed),
+        X_WC_believed=X_WC @ pose_error(scenario.camera.hand_eye_error, seed, CAMERA_STREAM),
+        X_EG_true=pose_error(scenario.gelsight.mount_error, seed, GELSIGHT_MOUNT_STREAM),
+        X_EC_believed=gelsight.GELSIGHT.X_GC,
         camera_K=scenario.camera.K(), webcam_K=gelsight.webcam_K())
 
 
@@ -154,7 +160,7 @@ def MakeInspectionStation(scenario: Scenario, meshcat: Meshcat | None = None) ->
     sensor_body = plant.GetBodyByName(gelsight.BODY_NAME, gelsight_instance)
     mount = plant.AddJoint(WeldJoint(gelsight.MOUNT_JOINT,
                                      plant.GetFrameByName(ur5.FLANGE_FRAME, ur5_instance),
-                                     sensor_body.body_frame(), RigidTransform()))
+                                     sensor_body.body_frame(), info.X_EG_true))
     plant.WeldFrames(plant.world_frame(),
                      plant.GetFrameByName("structure", structure_instance), info.X_WS)
     _add_table(plant, scenario)
@@ -214,6 +220,9 @@ def MakeInspectionStation(scenario: Scenario, meshcat: Meshcat | None = None) ->
     height = builder.AddNamedSystem("gelsight.height", gelsight.GelSightHeightMap())
     builder.Connect(probe.depth_image_32F_output_port(), height.get_input_port())
     builder.ExportOutput(height.get_output_port(), "gelsight.height_map")
+    mount_calibration = builder.AddNamedSystem(
+        "gelsight.calibration", ConstantValueSource(AbstractValue.Make(info.X_EC_believed)))
+    builder.ExportOutput(mount_calibration.get_output_port(), "gelsight.X_EC_believed")
 
     builder.ExportOutput(scene_graph.get_query_output_port(), "query_object")
     builder.ExportOutput(plant.get_body_poses_output_port(), "body_poses")

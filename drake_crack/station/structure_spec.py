@@ -184,6 +184,17 @@ def _inside_part(outline: Polygon, part: Polygon, where: str) -> None:
                      "inside the edge)")
 
 
+def _mark_geometry(data: Any, where: str, own_key: str, part: Polygon
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """Centreline and widths of a crack or fake (whose own extra key is ``own_key``), checked to
+    lie inside the part."""
+    _check_keys(data, where, {"points", "width", own_key}, set())
+    points = _polyline(data["points"], f"{where}.points")
+    mark = Mark(points_m=points, widths_m=_widths(data["width"], f"{where}.width", len(points)))
+    _inside_part(mark.outline(), part, f"{where}.points")
+    return mark.points_m, mark.widths_m
+
+
 def parse_spec(data: Any) -> StructureSpec:
     """Validate a spec mapping (as loaded from YAML) and build the typed spec."""
     _check_keys(data, "", {"name", "size", "color"}, {"cracks", "fakes", "stains", "texture_seed"})
@@ -201,11 +212,8 @@ def parse_spec(data: Any) -> StructureSpec:
     cracks = []
     for i, c in enumerate(data.get("cracks") or []):
         where = f"cracks[{i}]"
-        _check_keys(c, where, {"points", "width", "depth"}, set())
-        points = _polyline(c["points"], f"{where}.points")
-        crack = Crack(points_m=points, widths_m=_widths(c["width"], f"{where}.width", len(points)),
+        crack = Crack(*_mark_geometry(c, where, "depth", part),
                       depth_m=_number(c["depth"], f"{where}.depth", low=0.0, strict_low=True))
-        _inside_part(crack.outline(), part, f"{where}.points")
         cracks.append(crack)
     for i, a in enumerate(cracks):
         for j in range(i):
@@ -218,12 +226,8 @@ def parse_spec(data: Any) -> StructureSpec:
     fakes = []
     for i, f in enumerate(data.get("fakes") or []):
         where = f"fakes[{i}]"
-        _check_keys(f, where, {"points", "width", "color"}, set())
-        points = _polyline(f["points"], f"{where}.points")
-        fake = Fake(points_m=points, widths_m=_widths(f["width"], f"{where}.width", len(points)),
-                    color=_color(f["color"], f"{where}.color"))
-        _inside_part(fake.outline(), part, f"{where}.points")
-        fakes.append(fake)
+        fakes.append(Fake(*_mark_geometry(f, where, "color", part),
+                          color=_color(f["color"], f"{where}.color")))
 
     stains = []
     for i, s in enumerate(data.get("stains") or []):

@@ -36,7 +36,7 @@ def external_wrench_W(F_reaction_Jc_W: SpatialForce, X_WC: RigidTransform, p_CCm
 class WristWrenchSensor(LeafSystem):
     """Inputs ``reaction_forces`` (the plant's, indexed by joint) and ``body_poses`` (the plant's).
     Output ``wrench_W`` (6): [τ (N·m); f (N)] that the environment applies to the GelSight, about
-    the flange origin, in the world frame (the UR controller reports TCP force in its base frame,
+    its mount point (the flange origin up to the mount error), in the world frame (the UR controller reports TCP force in its base frame,
     which our world coincides with in orientation)."""
 
     def __init__(self, plant, mount_joint, sensor_body, noise: WrenchNoiseConfig, seed: int):
