@@ -6,8 +6,10 @@ import argparse
 import sys
 from pathlib import Path
 
+from drake_crack.planning.lifting import DepthError
 from drake_crack.scenario import ScenarioError
 from drake_crack.station.structure_spec import StructureSpecError
+from drake_crack.vision.errors import DatasetError, WeightsError
 
 
 def _make_structure(args) -> int:
@@ -48,6 +50,57 @@ def _snapshot(args) -> int:
     return 0
 
 
+def _make_dataset(args) -> int:
+    if args.kind == "vision":
+        from drake_crack.vision.dataset import FIRST_SEED, make_vision_dataset
+
+        out = make_vision_dataset(args.out, args.n, first_seed=args.first_seed or FIRST_SEED,
+                                  scenario_path=args.scenario, workers=args.workers)
+    print(f"{args.kind} data set: {args.n} samples in {Path(out).resolve()}")
+    return 0
+
+
+def _train(args) -> int:
+    from drake_crack.vision.train import load_train_config, train, with_overrides
+
+    config = load_train_config(args.config)
+    if args.images or args.masks:
+        config = with_overrides(config, data_dir="", images_dir=args.images, masks_dir=args.masks)
+    config = with_overrides(config, data_dir=args.data, out_dir=args.out, steps=args.steps,
+                            seed=args.seed)
+    if config.kind != args.kind:
+        raise ScenarioError(f"{args.config}: kind is '{config.kind}', the command trains "
+                            f"'{args.kind}'")
+    best = train(config)
+    print(f"best weights: {best}")
+    return 0
+
+
+def _eval(args) -> int:
+    if args.kind == "vision":
+        from drake_crack.vision.evaluate import evaluate_vision, format_table
+        from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
+
+        result = evaluate_vision(args.weights or DEFAULT_VISION_WEIGHTS, args.scenario, args.out)
+    if args.json:
+        import json
+
+        print(json.dumps({k: v for k, v in result.items() if k != "per_image"}, indent=1))
+    else:
+        print(format_table(result))
+        print(f"overlays and eval_{args.kind}.json in {Path(args.out).resolve()}")
+    return 0
+
+
+def _plan(args) -> int:
+    from drake_crack.planning.preview import run_plan_preview
+    from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
+
+    run_plan_preview(args.scenario, args.structure, args.out, args.weights or
+                     DEFAULT_VISION_WEIGHTS)
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(prog="drake-crack", description=__doc__)
     sub = parser.add_subparsers(dest="command", required=True)
@@ -77,6 +130,43 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--meshcat", action="store_true",
                    help="serve Meshcat on localhost and print its URL")
     p.set_defaults(func=_snapshot)
+
+    p = sub.add_parser("make-dataset", help="render a training data set")
+    p.add_argument("kind", choices=("vision",))
+    p.add_argument("--n", type=int, required=True, help="number of samples")
+    p.add_argument("--out", required=True, help="data set folder (an existing one is completed)")
+    p.add_argument("--first-seed", type=int, default=None, help="seed of sample 0 (default 100000)")
+    p.add_argument("--scenario", default=None, help="base scenario YAML")
+    p.add_argument("--workers", type=int, default=1, help="rendering processes")
+    p.set_defaults(func=_make_dataset)
+
+    p = sub.add_parser("train", help="train a segmentation network")
+    p.add_argument("kind", choices=("vision",))
+    p.add_argument("--config", required=True, help="training config YAML "
+                                                   "(diagrams/train_vision_cpu.yaml)")
+    p.add_argument("--data", default=None, help="override: generated data set folder")
+    p.add_argument("--images", default=None, help="a real data set's image folder")
+    p.add_argument("--masks", default=None, help="its mask folder (same stems, crack > 0)")
+    p.add_argument("--out", default=None, help="override: run folder (resumes if it has a "
+                                                "checkpoint)")
+    p.add_argument("--steps", type=int, default=None)
+    p.add_argument("--seed", type=int, default=None)
+    p.set_defaults(func=_train)
+
+    p = sub.add_parser("eval", help="evaluate a segmenter on the default structures")
+    p.add_argument("kind", choices=("vision",))
+    p.add_argument("--weights", default=None, help="weights file (default: the shipped one)")
+    p.add_argument("--scenario", default=None)
+    p.add_argument("--out", default="runs/eval_vision", help="folder for overlays and JSON")
+    p.add_argument("--json", action="store_true", help="print the metrics as JSON")
+    p.set_defaults(func=_eval)
+
+    p = sub.add_parser("plan", help="capture, segment and plan the contacts; draw the plan")
+    p.add_argument("--scenario", default=None)
+    p.add_argument("--structure", default=None, help="override: default name or spec YAML")
+    p.add_argument("--weights", default=None, help="visual weights (default: the shipped ones)")
+    p.add_argument("--out", default="runs/plan", help="folder for contact_plan.png/.json")
+    p.set_defaults(func=_plan)
     return parser
 
 
@@ -84,7 +174,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     try:
         return args.func(args)
-    except (ScenarioError, StructureSpecError) as e:
+    except (ScenarioError, StructureSpecError, DatasetError, WeightsError, DepthError) as e:
         print(f"drake-crack: error: {e}", file=sys.stderr)
         return 2
 

@@ -101,7 +101,8 @@ class CameraConfig:
     The camera frame C has +z along the optical axis, +x to the right of the image and +y down.
     Its pose looks from ``position_m`` at ``look_at_m`` (world, metres) with ``image_up_W`` the
     world direction that appears towards the top of the image. Intrinsics in pixels; the default
-    gives the D435i colour field of view (≈ 69° × 42°)."""
+    gives the D435i colour field of view (≈ 69° × 42°). With ``cast_shadows`` the directional and
+    spot lights cast shadows (of the arm, of ``occluders``) in the colour image."""
 
     position_m: list[float] = _list(0.50, 0.0, 0.33)
     look_at_m: list[float] = _list(0.45, 0.0, 0.01)
@@ -116,6 +117,7 @@ class CameraConfig:
     clipping_far_m: float = 3.0
     depth_min_m: float = 0.28
     depth_max_m: float = 3.0
+    cast_shadows: bool = False
     noise: RgbdNoiseConfig = field(default_factory=RgbdNoiseConfig)
     hand_eye_error: PoseErrorConfig = field(default_factory=PoseErrorConfig)
     lights: list[LightConfig] = field(default_factory=lambda: [
@@ -141,6 +143,17 @@ class CameraConfig:
         return np.array([[self.focal_x_px, 0.0, self.center_x_px],
                          [0.0, self.focal_y_px, self.center_y_px],
                          [0.0, 0.0, 1.0]])
+
+
+@dataclass
+class OccluderConfig:
+    """A visual-only box in the world — a lamp, a person's arm — seen by the RGB-D camera only;
+    with ``camera.cast_shadows`` it throws a shadow. Pose: position (m) and roll-pitch-yaw (deg)."""
+
+    size_m: list[float] = _list(0.04, 0.30, 0.01)
+    position_m: list[float] = _list(0.45, 0.0, 0.6)
+    rpy_deg: list[float] = _list(0.0, 0.0, 0.0)
+    color: list[float] = _list(0.2, 0.2, 0.2)
 
 
 @dataclass
@@ -197,10 +210,16 @@ ArmDriver = Union[SimUr5, RtdeUr5]
 class PlannerConfig:
     """Contact planning (paper Sec. III-A): contacts along each skeleton edge no further apart than
     ``spacing_fraction`` × the GelSight view length; skeleton spurs shorter than
-    ``spur_prune_mm`` are pruned."""
+    ``spur_prune_mm`` are pruned; branch points closer than ``branch_merge_mm`` are one crossing;
+    isolated specks shorter than ``min_isolated_edge_mm`` are not touched. Depth is fitted over
+    ``depth_window_px`` for positions and ``normal_window_px`` for the surface normal."""
 
     spacing_fraction: float = 0.8
     spur_prune_mm: float = 2.0
+    branch_merge_mm: float = 1.5
+    min_isolated_edge_mm: float = 1.0
+    depth_window_px: int = 21
+    normal_window_px: int = 41
 
 
 @dataclass
@@ -238,6 +257,7 @@ class Scenario:
     table: TableConfig = field(default_factory=TableConfig)
     camera: CameraConfig = field(default_factory=CameraConfig)
     gelsight: GelSightConfig = field(default_factory=GelSightConfig)
+    occluders: list[OccluderConfig] = field(default_factory=list)
     arm: ArmDriver = field(default_factory=SimUr5)
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     motion: MotionLimits = field(default_factory=MotionLimits)
@@ -274,6 +294,9 @@ def validate(scenario: Scenario) -> Scenario:
         if light.frame not in ("world", "camera"):
             raise ScenarioError(f"camera.lights[{i}].frame: must be world or camera, "
                                 f"got {light.frame!r}")
+    for i, occluder in enumerate(s.occluders):
+        for name in ("size_m", "position_m", "rpy_deg", "color"):
+            _check_vector(getattr(occluder, name), f"occluders[{i}].{name}", 3)
     try:
         cam.X_WC()
     except ValueError as e:

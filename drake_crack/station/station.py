@@ -31,7 +31,7 @@ from pydrake.geometry import (AddContactMaterial, AddRigidHydroelasticProperties
                               LightParameter, MakeRenderEngineVtk, Meshcat, MeshcatVisualizer,
                               MeshcatVisualizerParams, ProximityProperties, RenderCameraCore,
                               RenderEngineVtkParams, Rgba, Role)
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.parsing import Parser
 from pydrake.multibody.plant import AddMultibodyPlant, CoulombFriction, MultibodyPlant
 from pydrake.multibody.tree import JointActuatorIndex, PdControllerGains, WeldJoint
@@ -41,7 +41,7 @@ from pydrake.systems.primitives import ConstantValueSource, StateInterpolatorWit
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
 from drake_crack.scenario import CameraConfig, RtdeUr5, Scenario, SimUr5
-from drake_crack.station import gelsight, ur5
+from drake_crack.station import gelsight, sdf_writer as sdf, ur5
 from drake_crack.station.renderers import GEL_PROBE_RENDERER, SCENE_RENDERER
 from drake_crack.station.calibration import CAMERA_STREAM, GELSIGHT_MOUNT_STREAM, pose_error
 from drake_crack.station.rgbd_noise import RgbdNoise
@@ -50,6 +50,8 @@ from drake_crack.station.structure_spec import resolve_spec
 from drake_crack.station.wrist_wrench import WristWrenchSensor
 
 TABLE_FRICTION = 0.6
+# VTK's default 256 px shadow map leaves blocky acne on the structure; 4096 gives crisp shadows.
+SHADOW_MAP_SIZE_PX = 4096
 
 
 def X_WS(scenario: Scenario, thickness_m: float) -> RigidTransform:
@@ -84,6 +86,21 @@ def _add_table(plant: MultibodyPlant, scenario: Scenario) -> None:
     plant.RegisterCollisionGeometry(plant.world_body(), X_WT, box, "table", props)
     plant.RegisterVisualGeometry(plant.world_body(), X_WT, box, "table_visual",
                                  np.array([*table.color, 1.0]))
+
+
+def _add_occluders(plant: MultibodyPlant, parser: Parser, scenario: Scenario) -> None:
+    """Visual-only boxes welded to the world. Only the RGB-D camera's renderer sees them: the gel
+    probe looks through the air above the pad, where an occluder would hide the structure."""
+    if not scenario.occluders:
+        return
+    root, model = sdf.new_sdf("occluders")
+    link = sdf.sub(model, "link", name="occluders")
+    for i, occluder in enumerate(scenario.occluders):
+        X_WO = RigidTransform(RollPitchYaw(np.deg2rad(occluder.rpy_deg)), occluder.position_m)
+        sdf.add_visual(link, f"occluder_{i}", X_WO, "box", occluder.size_m, (*occluder.color, 1.0),
+                       accepting_renderers=[SCENE_RENDERER])
+    (instance,) = parser.AddModelsFromString(sdf.to_text(root, "scenario occluders"), "sdf")
+    plant.WeldFrames(plant.world_frame(), plant.GetFrameByName("occluders", instance))
 
 
 def _light(config) -> LightParameter:
@@ -164,10 +181,13 @@ def MakeInspectionStation(scenario: Scenario, meshcat: Meshcat | None = None) ->
     plant.WeldFrames(plant.world_frame(),
                      plant.GetFrameByName("structure", structure_instance), info.X_WS)
     _add_table(plant, scenario)
+    _add_occluders(plant, parser, scenario)
     _configure_sim_arm(plant, ur5_instance, arm)
     plant.Finalize()
 
-    scene_params = RenderEngineVtkParams(lights=[_light(l) for l in scenario.camera.lights])
+    scene_params = RenderEngineVtkParams(lights=[_light(l) for l in scenario.camera.lights],
+                                         cast_shadows=scenario.camera.cast_shadows,
+                                         shadow_map_size=SHADOW_MAP_SIZE_PX)
     scene_graph.AddRenderer(SCENE_RENDERER, MakeRenderEngineVtk(scene_params))
     scene_graph.AddRenderer(GEL_PROBE_RENDERER,
                             MakeRenderEngineVtk(RenderEngineVtkParams()))

@@ -43,7 +43,7 @@ FRICTION = 0.5
 SIMPLIFY_TOLERANCE_M = 2e-6
 WELD_DIGITS = 9
 # Bump when the geometry or texture code changes, so cached builds are rebuilt.
-BUILDER_VERSION = 1
+BUILDER_VERSION = 2
 
 
 @dataclass
@@ -89,7 +89,10 @@ class StructureFiles:
 def crack_regions(spec: StructureSpec) -> list[tuple[Polygon, float]]:
     """Connected gap regions of the real cracks with their cut depth (clamped to the thickness)."""
     outlines = [c.outline() for c in spec.cracks]
-    union = unary_union(outlines).simplify(SIMPLIFY_TOLERANCE_M)
+    # Growing the union by a hair separates rings that touch at a single point (a crack that
+    # closes a loop onto itself), which would leave a wall edge shared by four faces.
+    union = unary_union(outlines).buffer(SIMPLIFY_TOLERANCE_M, quad_segs=2).simplify(
+        SIMPLIFY_TOLERANCE_M)
     regions = list(union.geoms) if isinstance(union, MultiPolygon) else (
         [union] if not union.is_empty else [])
     result = []

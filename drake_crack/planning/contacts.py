@@ -1,0 +1,234 @@
+"""Contact points from the visual crack mask (paper Sec. III-A), and where this goes past it.
+
+For every minimal edge E_ij of the skeleton graph the first contact is the key point p_i; then,
+repeatedly, the next contact is the point p_k further along the edge that maximises the world
+distance D(p_current, p_k) subject to D < d, with d = ``spacing_fraction`` × the GelSight view
+length (the paper: 4/5). Unlike the paper's loop, the edge's other key point is always added, so
+the whole edge is covered; key points shared by several edges carry one contact.
+
+Orientation: the view's long side is turned parallel to the vector towards the nearest contact,
+as in the paper — but only among contacts on the same edge(s), so a parallel crack nearby cannot
+turn the sensor across its own crack. The pad normal is opposite the local surface normal fitted
+to the depth, so tilted and curved surfaces are touched perpendicularly (the paper's future work).
+
+Pure functions: no Drake systems here (``drake_crack.planning.system`` wraps them).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from drake_crack.planning.lifting import DepthError, LiftingParams, lift_pixels
+from drake_crack.planning.skeleton import KEY_END, merge_close_branch_points, prune_spurs, thin
+from drake_crack.station.gelsight import GELSIGHT
+
+EMPTY_MASK_MESSAGE = "empty crack mask: no crack candidate, nothing to touch"
+
+
+@dataclass(frozen=True)
+class PlanningParams:
+    """Contact planning settings (metres unless stated)."""
+
+    view_length_m: float = GELSIGHT.view_width_m
+    view_width_m: float = GELSIGHT.view_height_m
+    spacing_fraction: float = 0.8
+    spur_prune_mm: float = 2.0
+    branch_merge_mm: float = 1.5
+    min_isolated_edge_mm: float = 1.0
+    lifting: LiftingParams = LiftingParams()
+
+    @property
+    def spacing_m(self) -> float:
+        return self.spacing_fraction * self.view_length_m
+
+
+@dataclass(frozen=True)
+class Contact:
+    """A planned touch. ``R_W`` columns: x along the view's long side, y, z the pad normal
+    pointing into the surface; ``p_W`` on the surface (world, metres)."""
+
+    p_W: np.ndarray
+    R_W: np.ndarray
+    edge: int
+    edges: tuple[int, ...]
+    pixel_rc: tuple[int, int]
+    kind: str                      # "end", "branch", "loop" (key points) or "interior"
+
+    @property
+    def X_WF(self) -> RigidTransform:
+        """The pad-face pose this contact asks for."""
+        from pydrake.math import RotationMatrix
+
+        return RigidTransform(RotationMatrix(self.R_W), self.p_W)
+
+
+@dataclass
+class ContactPlan:
+    contacts: list[Contact] = field(default_factory=list)
+    edges: dict[int, np.ndarray] = field(default_factory=dict)          # world polylines (N, 3)
+    edge_pixels: dict[int, np.ndarray] = field(default_factory=dict)    # (N, 2) row, col
+    key_points: list[tuple[tuple[int, int], str]] = field(default_factory=list)
+    skeleton: np.ndarray | None = None
+    message: str = ""
+
+    def to_json(self) -> dict:
+        """A JSON-ready summary (metres, world frame)."""
+        return {
+            "message": self.message,
+            "contacts": [{"p_W": np.round(c.p_W, 6).tolist(), "R_W": np.round(c.R_W, 6).tolist(),
+                          "edge": c.edge, "edges": list(c.edges), "pixel_rc": list(c.pixel_rc),
+                          "kind": c.kind} for c in self.contacts],
+            "edges": {str(k): np.round(v, 6).tolist() for k, v in self.edges.items()},
+            "key_points": [{"pixel_rc": list(map(int, p)), "kind": k}
+                           for p, k in self.key_points]}
+
+    def contacts_on(self, edge: int) -> list[Contact]:
+        """The contacts covering an edge, in order along it."""
+        on = [c for c in self.contacts if edge in c.edges]
+        pixels = self.edge_pixels[edge]
+        order = {tuple(p): i for i, p in enumerate(pixels)}
+        return sorted(on, key=lambda c: order.get(c.pixel_rc, 0))
+
+
+def planning_params(config) -> PlanningParams:
+    """Planning parameters from the scenario's ``PlannerConfig``."""
+    return PlanningParams(
+        spacing_fraction=config.spacing_fraction, spur_prune_mm=config.spur_prune_mm,
+        branch_merge_mm=config.branch_merge_mm, min_isolated_edge_mm=config.min_isolated_edge_mm,
+        lifting=LiftingParams(window_px=config.depth_window_px,
+                              normal_window_px=config.normal_window_px))
+
+
+def select_along(points_W: np.ndarray, spacing_m: float) -> list[int]:
+    """Indices of the contacts along one ordered polyline: first point, then the paper's rule,
+    then the last point."""
+    n = len(points_W)
+    chosen = [0]
+    current = 0
+    while current < n - 1:
+        distance = np.linalg.norm(points_W[current + 1:] - points_W[current], axis=1)
+        beyond = np.nonzero(distance >= spacing_m)[0]
+        if len(beyond) == 0:
+            break
+        if beyond[0] == 0:          # the next pixel is already d away: take it
+            current += 1
+        else:
+            current = current + 1 + int(np.argmax(distance[: beyond[0]]))
+        chosen.append(current)
+    if chosen[-1] != n - 1:
+        chosen.append(n - 1)
+    return chosen
+
+
+def _polyline_length(points: np.ndarray) -> float:
+    return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
+
+
+def _frame(normal_W: np.ndarray, towards_W: np.ndarray) -> np.ndarray:
+    z = -normal_W / np.linalg.norm(normal_W)
+    x = towards_W - towards_W.dot(z) * z
+    if np.linalg.norm(x) < 1e-9:
+        x = np.cross(z, [0.0, 0.0, 1.0]) if abs(z[2]) < 0.9 else np.cross(z, [1.0, 0.0, 0.0])
+    x /= np.linalg.norm(x)
+    return np.column_stack([x, np.cross(z, x), z])
+
+
+def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: RigidTransform,
+                  params: PlanningParams = PlanningParams()) -> ContactPlan:
+    """Contacts covering the skeleton of ``mask`` (bool image), lifted through ``depth_m``
+    (metres, NaN = missing, same shape), the camera intrinsics ``K`` and the believed camera
+    pose ``X_WC``. An empty mask gives an empty plan with a message."""
+    mask = np.asarray(mask, bool)
+    if depth_m.shape != mask.shape:
+        raise DepthError(f"depth_m: shape {depth_m.shape} differs from the mask's {mask.shape}")
+    if not mask.any():
+        return ContactPlan(message=EMPTY_MASK_MESSAGE)
+    skeleton = thin(mask)
+    pixels = np.argwhere(skeleton)
+    lifted = lift_pixels(pixels, depth_m, K, X_WC, exclude=mask, params=params.lifting)
+    p_img = np.full((*mask.shape, 3), np.nan)
+    p_img[pixels[:, 0], pixels[:, 1]] = lifted.p_W
+
+    def world_length_mm(edge_pixels: np.ndarray) -> float:
+        return 1e3 * _polyline_length(p_img[edge_pixels[:, 0], edge_pixels[:, 1]])
+
+    skeleton, graph = prune_spurs(skeleton, world_length_mm, params.spur_prune_mm)
+    graph = merge_close_branch_points(graph, world_length_mm, params.branch_merge_mm)
+    plan = ContactPlan(skeleton=skeleton)
+    keep = [i for i, (a, b) in enumerate(graph.edge_nodes)
+            if not (graph.node_kind[a] == KEY_END and graph.node_kind[b] == KEY_END
+                    and world_length_mm(graph.edges[i]) < params.min_isolated_edge_mm)]
+    used_nodes = {n for i in keep for n in graph.edge_nodes[i]}
+    plan.key_points = [(graph.nodes[n], graph.node_kind[n]) for n in sorted(used_nodes)
+                       if graph.node_kind[n] in ("end", "branch")]
+
+    # Contacts per edge; key points are keyed by node so edges meeting there share one contact.
+    slots: dict[tuple, dict] = {}
+    for edge_id, i in enumerate(keep):
+        pix = graph.edges[i]
+        polyline = p_img[pix[:, 0], pix[:, 1]]
+        plan.edges[edge_id] = polyline
+        plan.edge_pixels[edge_id] = pix
+        a, b = graph.edge_nodes[i]
+        chosen = select_along(polyline, params.spacing_m)
+        for k in chosen:
+            if k == 0 or k == len(pix) - 1:
+                node = a if k == 0 else b
+                key, kind = ("node", node), graph.node_kind[node]
+            else:
+                key, kind = ("edge", edge_id, k), "interior"
+            slot = slots.setdefault(key, {"pixel": tuple(int(v) for v in pix[k]), "kind": kind,
+                                          "edges": [], "neighbours": set()})
+            if edge_id not in slot["edges"]:
+                slot["edges"].append(edge_id)
+        keys = [("node", a) if k == 0 else ("node", b) if k == len(pix) - 1 else
+                ("edge", edge_id, k) for k in chosen]
+        for u, v in zip(keys[:-1], keys[1:]):
+            if u != v:
+                slots[u]["neighbours"].add(v)
+                slots[v]["neighbours"].add(u)
+
+    # The sensor is oriented by the surface over about its own view, not the position window.
+    slot_pixels = np.array([slot["pixel"] for slot in slots.values()]).reshape(-1, 2)
+    normals = lift_pixels(slot_pixels, depth_m, K, X_WC, exclude=mask, params=params.lifting,
+                          window_px=params.lifting.normal_window_px).n_W
+    for (key, slot), n in zip(slots.items(), normals):
+        r, c = slot["pixel"]
+        p = p_img[r, c]
+        if slot["neighbours"]:
+            nearest = min(slot["neighbours"], key=lambda o: np.linalg.norm(
+                p_img[slots[o]["pixel"]] - p))
+            towards = p_img[slots[nearest]["pixel"]] - p
+        else:
+            edge_pixels = plan.edge_pixels[slot["edges"][0]]
+            ends = p_img[edge_pixels[[0, -1], 0], edge_pixels[[0, -1], 1]]
+            towards = ends[1] - ends[0]
+        plan.contacts.append(Contact(p_W=p.copy(), R_W=_frame(n, towards), edge=slot["edges"][0],
+                                     edges=tuple(slot["edges"]), pixel_rc=(r, c),
+                                     kind=slot["kind"]))
+    plan.message = (f"{len(plan.contacts)} contacts on {len(plan.edges)} edges "
+                    f"({sum(1 for _, k in plan.key_points if k == 'end')} end points, "
+                    f"{sum(1 for _, k in plan.key_points if k == 'branch')} branch points)")
+    return plan
+
+
+def footprint_coverage(plan: ContactPlan, params: PlanningParams = PlanningParams()) -> float:
+    """Share of the edges' world length inside at least one contact's sensor footprint (the
+    view rectangle on the contact's tangent plane)."""
+    total, covered = 0.0, 0.0
+    for polyline in plan.edges.values():
+        if len(polyline) < 2:
+            continue
+        mids = 0.5 * (polyline[1:] + polyline[:-1])
+        lengths = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
+        inside = np.zeros(len(mids), bool)
+        for c in plan.contacts:
+            local = (mids - c.p_W) @ c.R_W
+            inside |= ((np.abs(local[:, 0]) <= params.view_length_m / 2)
+                       & (np.abs(local[:, 1]) <= params.view_width_m / 2))
+        total += lengths.sum()
+        covered += lengths[inside].sum()
+    return 1.0 if total == 0 else covered / total

@@ -1,0 +1,228 @@
+"""Lifting image pixels to world points on the structure's surface through the depth image.
+
+A crack pixel's own depth is useless (the camera sees into the gap, or has a hole there), so each
+pixel is lifted onto a plane fitted to the valid, non-crack depth around it. The depth is fitted
+as a plane z(u, v) over a square window by least squares from box-filtered moments (constant time
+per pixel); where the window holds too few valid points, or only a strip of them along a hole, the
+pixels fall back to explicit 3-D plane fits (one re-fit without points more than 3 robust σ off)
+over windows that double in size, and at last to the plane of all valid depth. The same plane gives the surface normal, which
+orients the sensor (the paper's future work: tilted and curved surfaces touched perpendicularly).
+All distances the planner uses are world-frame distances between lifted points, as in the paper.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+
+# Below this many pixels explicit per-pixel fits are cheaper than image-wide window sums.
+EXPLICIT_FIT_MAX_PIXELS = 400
+
+
+class DepthError(ValueError):
+    """Depth that cannot support lifting (all missing, wrong shape)."""
+
+
+@dataclass(frozen=True)
+class LiftingParams:
+    window_px: int = 21            # side of the square fitting window for positions
+    normal_window_px: int = 41     # for the normals that orient the sensor: about its view size
+    max_window_px: int = 161       # windows double up to this when points are missing
+    min_points: int = 30           # valid points a plane fit needs
+
+
+@dataclass(frozen=True)
+class LiftedPoints:
+    p_W: np.ndarray                # (N, 3) metres, world
+    n_W: np.ndarray                # (N, 3) outward surface normal (towards the camera side)
+
+
+def _rays(pixels_rc: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Unit-depth rays (z = 1) in the camera frame for (row, col) pixels."""
+    u, v = pixels_rc[:, 1].astype(float), pixels_rc[:, 0].astype(float)
+    return np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], axis=1)
+
+
+def lift_pixels(pixels_rc: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: RigidTransform,
+                exclude: np.ndarray | None = None, params: LiftingParams = LiftingParams(),
+                window_px: int | None = None) -> LiftedPoints:
+    """World points and normals for (row, col) pixels, from planes fitted over a square window
+    (``params.window_px`` unless given). ``exclude`` (bool image) marks depth not to fit to (the
+    crack mask). Missing depth is NaN (or ≤ 0)."""
+    depth = np.asarray(depth_m, float)
+    valid = np.isfinite(depth) & (depth > 0)
+    if exclude is not None:
+        if exclude.shape != depth.shape:
+            raise DepthError(f"depth_m: shape {depth.shape} differs from the mask's "
+                             f"{exclude.shape}")
+        valid &= ~np.asarray(exclude, bool)
+    if not valid.any():
+        raise DepthError("depth_m: no valid depth outside the crack mask (all missing)")
+    pixels_rc = np.asarray(pixels_rc, int).reshape(-1, 2)
+    p_C = np.zeros((len(pixels_rc), 3))
+    n_C = np.zeros((len(pixels_rc), 3))
+    if len(pixels_rc) == 0:
+        return LiftedPoints(p_W=p_C, n_W=n_C)
+    half = (window_px or params.window_px) // 2
+    if len(pixels_rc) >= EXPLICIT_FIT_MAX_PIXELS:
+        # Many pixels: least-squares depth planes z(u, v) from window sums, O(1) per pixel.
+        z, dz_du, dz_dv, ok = _box_plane_fits(pixels_rc, depth, valid, half, params.min_points)
+        rays = _rays(pixels_rc[ok], K)
+        p_C[ok] = rays * z[ok, None]
+        n_C[ok] = _normals_from_depth_plane(rays, z[ok], dz_du[ok], dz_dv[ok], K)
+        todo = np.nonzero(~ok)[0]
+        half *= 2
+    else:
+        todo = np.arange(len(pixels_rc))
+    # Few pixels, or holes in the depth around them: explicit fits over growing windows.
+    while len(todo):
+        if 2 * half + 1 > params.max_window_px:
+            # Too little depth anywhere near: fall back to the plane of all valid depth.
+            normal, offset = _global_plane(depth, valid, K)
+            rays = _rays(pixels_rc[todo], K)
+            p_C[todo] = rays * (-offset / (rays @ normal))[:, None]
+            n_C[todo] = normal
+            break
+        planes, fitted = _fit_planes(pixels_rc[todo], depth, valid, K, half, params.min_points)
+        half *= 2
+        done = todo[fitted]
+        normal, offset = planes[fitted, :3], planes[fitted, 3]
+        rays = _rays(pixels_rc[done], K)
+        p_C[done] = rays * (-offset / np.einsum("ij,ij->i", normal, rays))[:, None]
+        n_C[done] = normal
+        todo = todo[~fitted]
+    R = X_WC.rotation().matrix()
+    return LiftedPoints(p_W=p_C @ R.T + X_WC.translation(), n_W=n_C @ R.T)
+
+
+def _box_plane_fits(pixels_rc: np.ndarray, depth: np.ndarray, valid: np.ndarray, half: int,
+                    min_points: int):
+    """Per pixel, the least-squares plane z = a + b·du + c·dv over the valid depth in a
+    (2·half + 1)² window, from box filters of the moments (computed on the pixels' bounding box
+    only). Returns a (depth at the pixel), b, c and which pixels had enough, well spread points."""
+    import cv2
+
+    h, w = depth.shape
+    r0, c0 = max(pixels_rc[:, 0].min() - half, 0), max(pixels_rc[:, 1].min() - half, 0)
+    r1, c1 = min(pixels_rc[:, 0].max() + half + 1, h), min(pixels_rc[:, 1].max() + half + 1, w)
+    m = valid[r0:r1, c0:c1].astype(np.float32)
+    z = np.where(valid[r0:r1, c0:c1], depth[r0:r1, c0:c1], 0.0).astype(np.float32)
+    row_mean, col_mean = pixels_rc[:, 0].mean(), pixels_rc[:, 1].mean()
+    rows = (np.arange(r0, r1, dtype=np.float32) - np.float32(row_mean))[:, None]
+    cols = (np.arange(c0, c1, dtype=np.float32) - np.float32(col_mean))[None, :]
+    pr, pc = pixels_rc[:, 0] - r0, pixels_rc[:, 1] - c0
+    # Window sums from integral images (accumulated in float64), read only at the pixels.
+    top, bottom = np.clip(pr - half, 0, r1 - r0), np.clip(pr + half + 1, 0, r1 - r0)
+    left, right = np.clip(pc - half, 0, c1 - c0), np.clip(pc + half + 1, 0, c1 - c0)
+
+    def window_sum(image):
+        ii = cv2.integral(np.ascontiguousarray(image), sdepth=cv2.CV_64F)
+        return ii[bottom, right] - ii[top, right] - ii[bottom, left] + ii[top, left]
+
+    mu, mv = m * cols, m * rows
+    zu, zv = z * cols, z * rows
+    S = {"1": window_sum(m), "u": window_sum(mu), "v": window_sum(mv),
+         "uu": window_sum(mu * cols), "uv": window_sum(mu * rows), "vv": window_sum(mv * rows),
+         "z": window_sum(z), "zu": window_sum(zu), "zv": window_sum(zv)}
+    u0, v0 = pixels_rc[:, 1] - col_mean, pixels_rc[:, 0] - row_mean
+    n = S["1"]
+    # Moments about the pixel itself: du = u − u0, dv = v − v0.
+    su, sv = S["u"] - u0 * n, S["v"] - v0 * n
+    suu = S["uu"] - 2 * u0 * S["u"] + u0**2 * n
+    svv = S["vv"] - 2 * v0 * S["v"] + v0**2 * n
+    suv = S["uv"] - u0 * S["v"] - v0 * S["u"] + u0 * v0 * n
+    szu, szv = S["zu"] - u0 * S["z"], S["zv"] - v0 * S["z"]
+    A = np.stack([np.stack([n, su, sv], -1), np.stack([su, suu, suv], -1),
+                  np.stack([sv, suv, svv], -1)], -2)
+    rhs = np.stack([S["z"], szu, szv], -1)
+    safe = np.maximum(n, 1)
+    cov = np.stack([np.stack([suu / safe - (su / safe) ** 2, suv / safe - su * sv / safe**2], -1),
+                    np.stack([suv / safe - su * sv / safe**2, svv / safe - (sv / safe) ** 2], -1)],
+                   -2)
+    spread = np.linalg.eigvalsh(cov)[:, 0]
+    ok = (n >= min_points) & (spread >= 0.2 * (2 * half + 1) ** 2 / 12.0)
+    solution = np.zeros((len(pixels_rc), 3))
+    if ok.any():
+        solution[ok] = np.linalg.solve(A[ok], rhs[ok][..., None])[..., 0]
+    return solution[:, 0], solution[:, 1], solution[:, 2], ok
+
+
+def _normals_from_depth_plane(rays: np.ndarray, z: np.ndarray, dz_du: np.ndarray,
+                              dz_dv: np.ndarray, K: np.ndarray) -> np.ndarray:
+    """Unit normals (towards the camera) of the surface P(u, v) = z(u, v)·K⁻¹[u, v, 1]."""
+    P_u = dz_du[:, None] * rays + z[:, None] * np.array([1.0 / K[0, 0], 0.0, 0.0])
+    P_v = dz_dv[:, None] * rays + z[:, None] * np.array([0.0, 1.0 / K[1, 1], 0.0])
+    normal = np.cross(P_u, P_v)
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    return normal * np.where(normal[:, 2] > 0, -1.0, 1.0)[:, None]
+
+
+def _fit_planes(pixels_rc: np.ndarray, depth: np.ndarray, valid: np.ndarray, K: np.ndarray,
+                half: int, min_points: int) -> tuple[np.ndarray, np.ndarray]:
+    """Planes (n, d) with n·p + d = 0, n towards the camera, fitted around each pixel; and which
+    pixels had at least ``min_points`` valid points."""
+    h, w = depth.shape
+    offsets = np.arange(-half, half + 1)
+    step = max(1, round((2 * half + 1) / 15))  # windows are subsampled to about 15×15 points
+    offsets = offsets[::step]
+    dr, dc = np.meshgrid(offsets, offsets, indexing="ij")
+    rows = np.clip(pixels_rc[:, :1] + dr.ravel()[None], 0, h - 1)
+    cols = np.clip(pixels_rc[:, 1:] + dc.ravel()[None], 0, w - 1)
+    z = depth[rows, cols]
+    good = valid[rows, cols]
+    counts = good.sum(axis=1)
+    # Enough points, and spread over the window in both directions: a strip of points along a
+    # hole's edge would let the plane roll about it.
+    g = good.astype(float)
+    n = np.maximum(counts, 1)
+    off = np.stack([np.broadcast_to(dr.ravel(), g.shape), np.broadcast_to(dc.ravel(), g.shape)],
+                   axis=2).astype(float)
+    mean = (off * g[..., None]).sum(axis=1) / n[:, None]
+    centred = (off - mean[:, None]) * np.sqrt(g)[..., None]
+    spread = np.linalg.eigvalsh(np.einsum("nki,nkj->nij", centred, centred) / n[:, None, None])
+    uniform_variance = (2 * half + 1) ** 2 / 12.0
+    ok = (counts >= min_points) & (spread[:, 0] >= 0.2 * uniform_variance)
+    planes = np.zeros((len(pixels_rc), 4))
+    if not ok.any():
+        return planes, ok
+    u, v = cols[ok].astype(float), rows[ok].astype(float)
+    zz, gg = np.where(good[ok], z[ok], 0.0), good[ok].astype(float)
+    pts = np.stack([(u - K[0, 2]) / K[0, 0] * zz, (v - K[1, 2]) / K[1, 1] * zz, zz], axis=2)
+    weights = gg
+    for _ in range(2):
+        normal, offset, residual = _weighted_plane(pts, weights)
+        sigma = 1.4826 * np.sqrt(np.sum(weights * residual**2, axis=1) /
+                                 np.maximum(weights.sum(axis=1), 1))
+        weights = gg * (np.abs(residual) <= 3 * sigma[:, None] + 1e-6)
+    planes[ok, :3], planes[ok, 3] = normal, offset
+    return planes, ok
+
+
+def _global_plane(depth: np.ndarray, valid: np.ndarray, K: np.ndarray,
+                  max_points: int = 20000) -> tuple[np.ndarray, float]:
+    rows, cols = np.nonzero(valid)
+    pick = np.linspace(0, len(rows) - 1, min(len(rows), max_points)).astype(int)
+    rows, cols = rows[pick], cols[pick]
+    z = depth[rows, cols]
+    pts = np.stack([(cols - K[0, 2]) / K[0, 0] * z, (rows - K[1, 2]) / K[1, 1] * z, z], axis=1)
+    if len(pts) < 3:
+        raise DepthError(f"depth_m: only {len(pts)} valid depth pixels, a plane needs 3")
+    normal, offset, _ = _weighted_plane(pts[None], np.ones((1, len(pts))))
+    return normal[0], float(offset[0])
+
+
+def _weighted_plane(pts: np.ndarray, weights: np.ndarray):
+    wsum = np.maximum(weights.sum(axis=1, keepdims=True), 1e-12)
+    centroid = (pts * weights[..., None]).sum(axis=1) / wsum
+    centred = (pts - centroid[:, None]) * np.sqrt(weights)[..., None]
+    cov = np.einsum("nki,nkj->nij", centred, centred)
+    _, vectors = np.linalg.eigh(cov)
+    normal = vectors[:, :, 0]
+    # Towards the camera (the camera looks along +z_C; the visible side faces −z_C).
+    normal *= np.where(normal[:, 2] > 0, -1.0, 1.0)[:, None]
+    offset = -np.einsum("ni,ni->n", normal, centroid)
+    residual = np.einsum("nki,ni->nk", pts, normal) + offset[:, None]
+    return normal, offset, residual

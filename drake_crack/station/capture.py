@@ -1,0 +1,27 @@
+"""One RGB-D capture of a scenario, without simulating: the arm at its initial configuration."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from drake_crack.scenario import Scenario
+from drake_crack.station.station import MakeInspectionStation, StationInfo, station_info
+
+
+@dataclass(frozen=True)
+class RgbdCapture:
+    rgb: np.ndarray          # (H, W, 3) uint8
+    depth_m: np.ndarray      # (H, W) float32, NaN = missing
+    info: StationInfo
+
+
+def capture_rgbd(scenario: Scenario) -> RgbdCapture:
+    """Builds the station and reads the noisy camera outputs at t = 0."""
+    diagram = MakeInspectionStation(scenario)
+    context = diagram.CreateDefaultContext()
+    diagram.GetInputPort("ur5.position").FixValue(context, scenario.arm.initial_q_rad)
+    rgb = diagram.GetOutputPort("camera.rgb_image").Eval(context).data[..., :3].copy()
+    depth = diagram.GetOutputPort("camera.depth_image").Eval(context).data[..., 0].copy()
+    return RgbdCapture(rgb=rgb, depth_m=depth, info=station_info(scenario))

@@ -1,0 +1,138 @@
+"""DeepLabV3+ crack segmentation models (segmentation-models-pytorch), their configurations,
+weights files and inference.
+
+Two configurations matter (paper Sec. III-A): ``PAPER_VISION`` — ResNet-101, output stride 8,
+full-resolution input, cross-entropy with crack pixels weighted 10× — and ``CPU_VISION``, which
+trains on two CPU cores in under an hour: ResNet-18 at output stride 16 with a 128-channel decoder,
+the same loss. The paper starts from COCO-pretrained weights; we never download weights
+(``encoder_weights=None``), so every model here is trained from scratch on our own synthetic data.
+
+Weights files are safetensors (fp16 storage) whose metadata carries the model configuration, so a
+file alone rebuilds its model.
+"""
+
+import json
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from drake_crack.vision.errors import WeightsError
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+# The encoder downsamples by 32 before dilation takes over: inputs are padded to a multiple of it.
+INPUT_MULTIPLE_PX = 32
+
+
+@dataclass
+class SegmentationModelConfig:
+    """A two-class (background, crack) DeepLabV3+."""
+
+    encoder: str = "resnet18"
+    output_stride: int = 16
+    decoder_channels: int = 128
+    crack_class_weight: float = 10.0
+
+
+PAPER_VISION = SegmentationModelConfig(encoder="resnet101", output_stride=8,
+                                       decoder_channels=256, crack_class_weight=10.0)
+CPU_VISION = SegmentationModelConfig()
+
+
+def build_model(config: SegmentationModelConfig) -> torch.nn.Module:
+    import segmentation_models_pytorch as smp
+
+    return smp.DeepLabV3Plus(encoder_name=config.encoder, encoder_weights=None,
+                             encoder_output_stride=config.output_stride,
+                             decoder_channels=config.decoder_channels, classes=2)
+
+
+def save_weights(model: torch.nn.Module, config: SegmentationModelConfig, path: str | Path,
+                 kind: str, extra: dict | None = None) -> Path:
+    """Writes the model's parameters and buffers as fp16 safetensors with the config inside."""
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tensors = {k: (v.detach().to(torch.float16) if v.is_floating_point() else v.detach()).cpu()
+               .contiguous() for k, v in model.state_dict().items()}
+    metadata = {"kind": kind, "config": json.dumps(asdict(config)),
+                "extra": json.dumps(extra or {})}
+    tmp = path.with_suffix(path.suffix + ".tmp")
+    save_file(tensors, str(tmp), metadata=metadata)
+    tmp.replace(path)
+    return path
+
+
+def load_weights(path: str | Path, kind: str) -> tuple[torch.nn.Module, SegmentationModelConfig,
+                                                        dict]:
+    """Rebuilds a model from a weights file (eval mode, float32)."""
+    from safetensors import safe_open
+
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(f"weights file not found: {path}")
+    try:
+        with safe_open(str(path), framework="pt") as f:
+            metadata = f.metadata() or {}
+            tensors = {k: f.get_tensor(k) for k in f.keys()}
+    except Exception as e:  # safetensors raises its own error types for corrupt files
+        raise WeightsError(f"{path}: not a readable safetensors weights file ({e})") from None
+    if metadata.get("kind") != kind:
+        raise WeightsError(f"{path}: holds '{metadata.get('kind')}' weights, expected '{kind}'")
+    try:
+        config = SegmentationModelConfig(**json.loads(metadata["config"]))
+        model = build_model(config)
+        state = {k: v.to(model.state_dict()[k].dtype) for k, v in tensors.items()}
+        model.load_state_dict(state)
+    except (KeyError, TypeError, RuntimeError, ValueError) as e:
+        raise WeightsError(f"{path}: weights do not fit their stored config ({e})") from None
+    return model.eval(), config, json.loads(metadata.get("extra", "{}"))
+
+
+def cpu_supports_bf16() -> bool:
+    """True on CPUs with native bf16 matrix instructions (AMX or AVX-512 BF16), where bf16
+    inference is about 2.5× faster than float32; elsewhere bf16 would be slower."""
+    try:
+        flags = Path("/proc/cpuinfo").read_text()
+    except OSError:
+        return False
+    return "amx_bf16" in flags or "avx512_bf16" in flags
+
+
+def resolve_precision(precision: str) -> torch.dtype | None:
+    """``float32``, ``bfloat16`` or ``auto`` → the autocast dtype (None: plain float32)."""
+    if precision == "float32":
+        return None
+    if precision == "bfloat16":
+        return torch.bfloat16
+    if precision == "auto":
+        return torch.bfloat16 if cpu_supports_bf16() else None
+    raise ValueError(f"precision: must be auto, float32 or bfloat16, got {precision!r}")
+
+
+def to_input(rgb: np.ndarray) -> torch.Tensor:
+    """(H, W, 3) uint8 RGB → normalised (1, 3, H, W) float tensor."""
+    x = torch.from_numpy(np.ascontiguousarray(rgb[..., :3])).float().div_(255.0)
+    mean = torch.tensor(IMAGENET_MEAN).view(1, 1, 3)
+    std = torch.tensor(IMAGENET_STD).view(1, 1, 3)
+    return ((x - mean) / std).permute(2, 0, 1).unsqueeze(0)
+
+
+def predict_probability(model: torch.nn.Module, rgb: np.ndarray,
+                        autocast_dtype: torch.dtype | None = None) -> np.ndarray:
+    """Crack probability (H, W) float32 for one RGB image of any size (padded internally)."""
+    h, w = rgb.shape[:2]
+    pad_h = (-h) % INPUT_MULTIPLE_PX
+    pad_w = (-w) % INPUT_MULTIPLE_PX
+    x = to_input(rgb)
+    if pad_h or pad_w:
+        x = torch.nn.functional.pad(x, (0, pad_w, 0, pad_h), mode="reflect")
+    x = x.contiguous(memory_format=torch.channels_last)
+    model = model.to(memory_format=torch.channels_last)
+    with torch.inference_mode(), torch.autocast("cpu", dtype=autocast_dtype or torch.bfloat16,
+                                                enabled=autocast_dtype is not None):
+        logits = model(x)[:, :, :h, :w].float()
+    return torch.softmax(logits, dim=1)[0, 1].numpy()

@@ -1,0 +1,214 @@
+import time
+
+import cv2
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.sensors import ImageDepth32F
+
+from drake_crack.planning.contacts import (EMPTY_MASK_MESSAGE, PlanningParams, footprint_coverage,
+                                           plan_contacts, select_along)
+from drake_crack.planning.lifting import DepthError
+from drake_crack.planning.skeleton import KEY_BRANCH, KEY_END, skeleton_graph, thin
+from drake_crack.planning.system import ContactPlanner
+from drake_crack.vision.segmenter import VisualSegmentation
+
+H, W = 720, 1280
+K = np.array([[920.0, 0, 639.5], [0, 920.0, 359.5], [0, 0, 1]])
+X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.33])
+PARAMS = PlanningParams()
+
+
+def plane_depth(X_WC=X_WC, normal_W=(0.0, 0.0, 1.0), noise_m=0.0005, seed=0):
+    """Depth of the plane through the world origin with the given normal, 1 mm quantised."""
+    v, u = np.mgrid[0:H, 0:W]
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((H, W))], -1)
+    d_W = rays @ X_WC.rotation().matrix().T
+    n = np.asarray(normal_W) / np.linalg.norm(normal_W)
+    t = -(X_WC.translation() @ n) / (d_W @ n)
+    depth = t + np.random.default_rng(seed).normal(0, noise_m, t.shape)
+    return (np.round(depth / 0.001) * 0.001).astype(np.float32)
+
+
+def lift_exact(points_uv, X_WC=X_WC, normal_W=(0.0, 0.0, 1.0)):
+    rays = np.column_stack([(points_uv[:, 0] - K[0, 2]) / K[0, 0],
+                            (points_uv[:, 1] - K[1, 2]) / K[1, 1], np.ones(len(points_uv))])
+    d_W = rays @ X_WC.rotation().matrix().T
+    n = np.asarray(normal_W) / np.linalg.norm(normal_W)
+    t = -(X_WC.translation() @ n) / (d_W @ n)
+    return X_WC.translation() + d_W * t[:, None]
+
+
+def draw(polylines, width=4):
+    mask = np.zeros((H, W), np.uint8)
+    for line in polylines:
+        cv2.polylines(mask, [np.asarray(line, np.int32)], False, 1, width)
+    return mask > 0
+
+
+CURVE = [[400 + 4 * i, int(360 + 60 * np.sin(i / 15))] for i in range(100)]
+SHAPES = {
+    # name: (polylines, end points, branch points, edges)
+    "line": ([[[400, 360], [800, 380]]], 2, 0, 1),
+    "curve": ([CURVE], 2, 0, 1),
+    "Y": ([[[640, 360], [640, 160]], [[640, 360], [470, 460]], [[640, 360], [810, 460]]], 3, 1, 3),
+    "X": ([[[440, 160], [840, 560]], [[440, 560], [840, 160]]], 4, 1, 4),
+    "loop": ([[[640 + 150 * np.cos(a), 360 + 150 * np.sin(a)]
+               for a in np.linspace(0, 2 * np.pi, 200)]], 0, 0, 1),
+    "two": ([[[300, 200], [600, 220]], [[700, 500], [1000, 450]]], 4, 0, 2),
+}
+
+
+def _distance_to_polylines(points, polylines_W):
+    segments = [(a, b) for line in polylines_W for a, b in zip(line[:-1], line[1:])]
+    best = np.full(len(points), np.inf)
+    for a, b in segments:
+        t = np.clip(((points - a) @ (b - a)) / ((b - a) @ (b - a)), 0, 1)
+        best = np.minimum(best, np.linalg.norm(points - (a + t[:, None] * (b - a)), axis=1))
+    return best
+
+
+@pytest.mark.parametrize("name", SHAPES)
+def test_plans_on_masks_of_known_topology(name):
+    polylines, n_end, n_branch, n_edges = SHAPES[name]
+    plan = plan_contacts(draw(polylines), plane_depth(), K, X_WC, PARAMS)
+    kinds = [k for _, k in plan.key_points]
+    assert (kinds.count(KEY_END), kinds.count(KEY_BRANCH), len(plan.edges)) == (
+        n_end, n_branch, n_edges), plan.message
+    for edge in plan.edges:
+        on = np.array([c.p_W for c in plan.contacts_on(edge)])
+        steps = np.linalg.norm(np.diff(on, axis=0), axis=1)
+        assert len(on) >= 2 and steps.max() < PARAMS.spacing_m
+    assert footprint_coverage(plan, PARAMS) >= 0.99
+    truth_W = [lift_exact(np.asarray(line, float)) for line in polylines]
+    distance = _distance_to_polylines(np.array([c.p_W for c in plan.contacts]), truth_W)
+    assert distance.max() < 0.001
+    # Key points shared by edges carry one contact.
+    pixels = [c.pixel_rc for c in plan.contacts]
+    assert len(pixels) == len(set(pixels))
+    for c in plan.contacts:
+        R = c.R_W
+        np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-9)
+        assert R[:, 2] @ [0, 0, -1] > 0.999      # the pad presses straight down on the table
+
+
+def test_branch_point_contact_is_shared_by_its_edges():
+    plan = plan_contacts(draw(SHAPES["Y"][0]), plane_depth(), K, X_WC, PARAMS)
+    branch = [c for c in plan.contacts if c.kind == KEY_BRANCH]
+    assert len(branch) == 1 and len(branch[0].edges) == 3
+
+
+def test_view_long_side_points_to_the_nearest_contact_on_the_crack():
+    plan = plan_contacts(draw(SHAPES["line"][0]), plane_depth(), K, X_WC, PARAMS)
+    along = plan.edges[0][-1] - plan.edges[0][0]
+    along /= np.linalg.norm(along)
+    for c in plan.contacts:
+        assert abs(c.R_W[:, 0] @ along) > 0.98
+
+
+def test_tilted_surface_is_touched_perpendicularly():
+    normal = RotationMatrix(RollPitchYaw(np.deg2rad([20.0, -10.0, 0.0]))).matrix()[:, 2]
+    depth = plane_depth(normal_W=normal)
+    plan = plan_contacts(draw(SHAPES["line"][0]), depth, K, X_WC, PARAMS)
+    for c in plan.contacts:
+        angle = np.rad2deg(np.arccos(np.clip(-c.R_W[:, 2] @ normal, -1, 1)))
+        assert angle < 2.0
+    truth = [lift_exact(np.asarray(SHAPES["line"][0][0], float), normal_W=normal)]
+    assert _distance_to_polylines(np.array([c.p_W for c in plan.contacts]), truth).max() < 0.001
+
+
+def test_missing_depth_is_bridged_by_plane_fits():
+    depth = plane_depth()
+    mask = draw(SHAPES["curve"][0])
+    depth[mask] = np.nan                                     # no depth inside the crack
+    holes = np.random.default_rng(3).random(depth.shape) < 0.3
+    depth[holes] = np.nan
+    depth[300:420, 500:620] = np.nan                         # a big hole on the crack
+    plan = plan_contacts(mask, depth, K, X_WC, PARAMS)
+    truth = [lift_exact(np.asarray(CURVE, float))]
+    assert _distance_to_polylines(np.array([c.p_W for c in plan.contacts]), truth).max() < 0.001
+
+
+def test_empty_mask_gives_an_empty_plan_and_a_message():
+    plan = plan_contacts(np.zeros((H, W), bool), plane_depth(), K, X_WC, PARAMS)
+    assert plan.contacts == [] and plan.edges == {} and plan.message == EMPTY_MASK_MESSAGE
+
+
+def test_all_missing_depth_is_a_clear_error():
+    with pytest.raises(DepthError, match="depth_m: no valid depth"):
+        plan_contacts(draw(SHAPES["line"][0]), np.full((H, W), np.nan, np.float32), K, X_WC,
+                      PARAMS)
+    with pytest.raises(DepthError, match="depth_m: shape"):
+        plan_contacts(draw(SHAPES["line"][0]), np.zeros((10, 10), np.float32), K, X_WC, PARAMS)
+
+
+def test_short_spurs_are_pruned_but_real_branches_stay():
+    line = [[400, 360], [800, 360]]
+    spur = [[600, 360], [600, 364]]          # ~1.4 mm: a thinning artefact
+    branch = [[600, 360], [600, 300]]        # ~21 mm: a real branch
+    plan = plan_contacts(draw([line, spur]), plane_depth(), K, X_WC, PARAMS)
+    assert len(plan.edges) == 1
+    plan = plan_contacts(draw([line, branch]), plane_depth(), K, X_WC, PARAMS)
+    assert len(plan.edges) == 3
+
+
+def test_select_along_keeps_steps_below_the_spacing_and_ends_at_the_end():
+    points = np.column_stack([np.linspace(0, 0.1, 500), np.zeros(500), np.zeros(500)])
+    chosen = select_along(points, 0.0112)
+    assert chosen[0] == 0 and chosen[-1] == 499
+    steps = np.diff(points[chosen, 0])
+    assert steps.max() < 0.0112 and steps[:-1].min() > 0.0110
+
+
+def test_skeleton_graph_of_a_ring_is_one_loop_edge():
+    mask = draw(SHAPES["loop"][0])
+    graph = skeleton_graph(thin(mask))
+    assert len(graph.edges) == 1 and graph.is_loop(0)
+    assert graph.end_points == [] and graph.branch_points == []
+
+
+def test_planner_system_plans_once_per_capture():
+    mask = draw(SHAPES["line"][0])
+    planner = ContactPlanner(W, H, K, PARAMS)
+    context = planner.CreateDefaultContext()
+    depth = ImageDepth32F(W, H)
+    depth.mutable_data[:, :, 0] = plane_depth()
+    planner.GetInputPort("depth_image").FixValue(context, depth)
+    planner.GetInputPort("X_WC").FixValue(context, X_WC)
+    segmentation = planner.GetInputPort("segmentation")
+    segmentation.FixValue(context, VisualSegmentation(mask.astype(np.float32), mask, 0.0))
+    simulator = Simulator(planner, context)
+    simulator.AdvanceTo(0.1)
+    plan = planner.GetOutputPort("contact_plan").Eval(context)
+    assert planner.plan_count == 1 and len(plan.contacts) > 0
+    segmentation.FixValue(context, VisualSegmentation(mask.astype(np.float32), mask, 0.1))
+    simulator.AdvanceTo(0.2)
+    assert planner.plan_count == 2
+
+
+def test_plan_picture_marks_key_points_red_and_contacts_green(tmp_path):
+    from drake_crack.planning.picture import write_plan_overlay
+
+    mask = draw(SHAPES["Y"][0])
+    plan = plan_contacts(mask, plane_depth(), K, X_WC, PARAMS)
+    rgb = np.full((H, W, 3), 128, np.uint8)
+    path = write_plan_overlay(tmp_path / "plan.png", rgb, mask, plan, K, X_WC, PARAMS)
+    image = cv2.imread(str(path))
+    for (row, col), _ in plan.key_points:
+        assert tuple(image[row, col]) == (0, 0, 255)
+    interior = [c for c in plan.contacts if c.kind == "interior"][0]
+    b, g, r = image[interior.pixel_rc].astype(int)
+    assert g > 200 and r < 80 and b < 80
+
+
+def test_planner_config_maps_onto_planning_parameters():
+    from drake_crack.planning.contacts import planning_params
+    from drake_crack.scenario import PlannerConfig
+
+    params = planning_params(PlannerConfig(spacing_fraction=0.5, normal_window_px=31))
+    assert params.spacing_m == pytest.approx(0.5 * 0.014)
+    assert params.lifting.normal_window_px == 31
+    plan = plan_contacts(draw(SHAPES["line"][0]), plane_depth(), K, X_WC, params)
+    steps = np.linalg.norm(np.diff(np.array([c.p_W for c in plan.contacts_on(0)]), axis=0), axis=1)
+    assert steps.max() < 0.007

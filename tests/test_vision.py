@@ -1,0 +1,162 @@
+import subprocess
+import sys
+
+import cv2
+import numpy as np
+import pytest
+import torch
+from pydrake.systems.analysis import Simulator
+from pydrake.systems.sensors import ImageRgba8U
+
+from drake_crack.vision import metrics
+from drake_crack.vision.data import CropConfig, CropSampler, load_folder, split_by_stem
+from drake_crack.vision.errors import DatasetError, WeightsError
+from drake_crack.vision.model import (SegmentationModelConfig, build_model, load_weights,
+                                      predict_probability, save_weights)
+from drake_crack.vision.segmenter import VisualCrackSegmenter
+
+SMALL = SegmentationModelConfig(encoder="resnet18", output_stride=16, decoder_channels=32)
+
+
+@pytest.fixture(scope="module")
+def small_model():
+    torch.manual_seed(0)
+    return build_model(SMALL).eval()
+
+
+def test_metrics_on_hand_made_masks():
+    truth = np.zeros((4, 5), bool)
+    truth[1, 1:4] = True                        # 3 crack pixels
+    pred = np.zeros_like(truth)
+    pred[1, 2:5] = True                         # 2 right, 1 wrong
+    assert metrics.iou(pred, truth) == pytest.approx(2 / 4)
+    assert metrics.f1(pred, truth) == pytest.approx(2 * 2 / 6)
+    assert metrics.pixel_accuracy(pred, truth) == pytest.approx(18 / 20)
+    roi = np.zeros_like(truth)
+    roi[1] = True
+    assert metrics.pixel_accuracy(pred, truth, roi) == pytest.approx(3 / 5)
+    assert metrics.iou(np.zeros_like(truth), np.zeros_like(truth)) == 1.0
+    fake = np.zeros_like(truth)
+    fake[1, 3:5] = True
+    assert metrics.share_predicted(pred, fake) == 1.0
+    assert np.isnan(metrics.share_predicted(pred, np.zeros_like(truth)))
+    with pytest.raises(ValueError, match="shape"):
+        metrics.iou(pred, truth[:3])
+
+
+def test_weights_round_trip_through_fp16_safetensors(tmp_path, small_model):
+    path = save_weights(small_model, SMALL, tmp_path / "w.safetensors", "vision", {"step": 3})
+    loaded, config, extra = load_weights(path, "vision")
+    assert config == SMALL and extra == {"step": 3}
+    rgb = np.random.default_rng(0).integers(0, 255, (64, 96, 3), dtype=np.uint8)
+    p0 = predict_probability(small_model, rgb)
+    p1 = predict_probability(loaded, rgb)
+    assert p0.shape == (64, 96)
+    assert np.abs(p0 - p1).max() < 0.02          # fp16 storage
+    assert path.stat().st_size < 30e6
+
+
+def test_bad_weights_files_are_clear_errors(tmp_path, small_model):
+    with pytest.raises(WeightsError, match="weights file not found: .*missing.safetensors"):
+        load_weights(tmp_path / "missing.safetensors", "vision")
+    corrupt = tmp_path / "corrupt.safetensors"
+    corrupt.write_bytes(b"\x10\x00\x00\x00\x00\x00\x00\x00not json at all")
+    with pytest.raises(WeightsError, match="corrupt.safetensors: not a readable"):
+        load_weights(corrupt, "vision")
+    tactile = save_weights(small_model, SMALL, tmp_path / "t.safetensors", "tactile")
+    with pytest.raises(WeightsError, match="holds 'tactile' weights, expected 'vision'"):
+        load_weights(tactile, "vision")
+
+
+def test_segmenter_runs_once_per_capture_and_latches(small_model):
+    image = ImageRgba8U(96, 64)
+    image.mutable_data[:] = 120
+    segmenter = VisualCrackSegmenter(96, 64, model=small_model)
+    context = segmenter.CreateDefaultContext()
+    segmenter.get_input_port().FixValue(context, image)
+    simulator = Simulator(segmenter, context)
+    simulator.AdvanceTo(1.0)
+    assert segmenter.inference_count == 1
+    probability = segmenter.GetOutputPort("crack_probability").Eval(context)
+    mask = segmenter.GetOutputPort("crack_mask").Eval(context)
+    assert probability.shape == (64, 96) and mask.dtype == bool
+    np.testing.assert_array_equal(mask, probability > 0.5)
+    assert segmenter.GetOutputPort("segmentation").Eval(context).time_s == 0.0
+    assert segmenter.inference_count == 1          # reading outputs runs nothing
+
+    periodic = VisualCrackSegmenter(96, 64, model=small_model, capture_period_s=0.5)
+    context = periodic.CreateDefaultContext()
+    periodic.get_input_port().FixValue(context, image)
+    Simulator(periodic, context).AdvanceTo(1.2)
+    assert periodic.inference_count == 3           # t = 0, 0.5, 1.0
+
+
+def test_segmenter_without_weights_names_the_path(tmp_path):
+    with pytest.raises(WeightsError, match="nowhere.safetensors"):
+        VisualCrackSegmenter(96, 64, weights_path=tmp_path / "nowhere.safetensors")
+
+
+def _tiny_folder(root, n=6, size=(72, 90)):
+    rng = np.random.default_rng(1)
+    (root / "images").mkdir(parents=True)
+    (root / "masks").mkdir()
+    for k in range(n):
+        image = rng.integers(90, 200, (*size, 3), dtype=np.uint8)
+        mask = np.zeros(size, np.uint8)
+        row = int(rng.integers(10, size[0] - 10))
+        mask[row:row + 3, 5:-5] = 255
+        image[mask > 0] = 30
+        cv2.imwrite(str(root / "images" / f"img{k}.jpg"), image)
+        cv2.imwrite(str(root / "masks" / f"img{k}.png"), mask)
+    cv2.imwrite(str(root / "images" / "unlabelled.jpg"), image)
+
+
+def test_real_folder_loader_pairs_stems_and_reports_problems(tmp_path):
+    _tiny_folder(tmp_path)
+    samples = load_folder(tmp_path / "images", tmp_path / "masks")
+    assert sorted(s.stem for s in samples) == [f"img{k}" for k in range(6)]
+    assert all(s.mask.sum() > 0 and s.rgb.shape == (72, 90, 3) for s in samples)
+    train, val = split_by_stem(samples, 0.34, seed=0)
+    assert len(train) + len(val) == 6 and val
+    with pytest.raises(DatasetError, match="masks folder not found"):
+        load_folder(tmp_path / "images", tmp_path / "nope")
+    cv2.imwrite(str(tmp_path / "masks" / "img0.png"), np.zeros((10, 10), np.uint8))
+    with pytest.raises(DatasetError, match="img0.png: mask is"):
+        load_folder(tmp_path / "images", tmp_path / "masks")
+
+
+def test_crop_batches_are_reproducible_per_step(tmp_path):
+    _tiny_folder(tmp_path)
+    samples = load_folder(tmp_path / "images", tmp_path / "masks")
+    crop = CropConfig(size_px=64)
+    a = CropSampler(samples, crop, seed=4).batch(7, 3)
+    b = CropSampler(samples, crop, seed=4).batch(7, 3)
+    assert a[0].shape == (3, 3, 64, 64) and a[1].shape == (3, 64, 64)
+    assert torch.equal(a[0], b[0]) and torch.equal(a[1], b[1])
+    assert not torch.equal(a[0], CropSampler(samples, crop, seed=4).batch(8, 3)[0])
+
+
+def test_train_cli_on_a_real_style_folder_and_resume(tmp_path):
+    _tiny_folder(tmp_path / "data")
+    config = tmp_path / "train.yaml"
+    config.write_text(f"""kind: vision
+model: {{encoder: resnet18, output_stride: 16, decoder_channels: 32}}
+crop: {{size_px: 64}}
+batch_size: 2
+steps: 2
+val_every: 1
+checkpoint_every: 1
+val_fraction: 0.34
+precision: float32
+out_dir: {tmp_path / 'run'}
+""")
+    command = [sys.executable, "-m", "drake_crack.cli", "train", "vision", "--config",
+               str(config), "--images", str(tmp_path / "data" / "images"), "--masks",
+               str(tmp_path / "data" / "masks")]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr[-2000:]
+    assert (tmp_path / "run" / "best.safetensors").exists()
+    assert len((tmp_path / "run" / "log.jsonl").read_text().splitlines()) == 2
+    done = subprocess.run(command + ["--steps", "3"], capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0 and "resuming" in done.stdout and "at step 2" in done.stdout
+    assert len((tmp_path / "run" / "log.jsonl").read_text().splitlines()) == 3
