@@ -18,8 +18,11 @@ motion:
   max_velocity_rad_s: [0.5, 0.5, 0.5, 0.8, 0.8, 0.8]   # slower than simulation for a first run
   max_acceleration_rad_s2: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
   max_jerk_rad_s3: [5.0, 5.0, 5.0, 8.0, 8.0, 8.0]
-  standoff_m: 0.01
-  press_speed_m_s: 0.002
+  standoff_m: 0.003               # the guarded press starts this far above the planned surface
+  press_speed_m_s: 0.006
+  approach_speed_m_s: 0.05
+  retract_speed_m_s: 0.05
+  dwell_s: 0.1
 contact_detector:
   threshold_N: 5.0
   force_cap_N: 20.0                # CB3 force is estimated from joint currents: keep a low cap

@@ -38,9 +38,10 @@ gelsight:
     rotation_deg: 0.3
 arm: !SimUr5
   initial_q_rad: [2.24, -1.9, 1.9, -1.57, -1.57, 0.0]
+  control_period_s: 0.008          # CB3 servo rate, 125 Hz
+  repeatability_m: 0.0001          # UR5: +-0.1 mm
   wrench_noise:
-    force_sigma_N: 0.5             # e-Series flange F/T; a CB3 estimates force from currents: ~3.5
-    torque_sigma_Nm: 0.02
+    preset: ft_sensor              # e-Series flange F/T, sigma 0.5 N; cb3_estimated: 3.5 N
 planner:
   spacing_fraction: 0.8            # paper: d = 4/5 of the GelSight view length
   spur_prune_mm: 2.0
@@ -48,8 +49,11 @@ motion:
   max_velocity_rad_s: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
   max_acceleration_rad_s2: [2.0, 2.0, 2.0, 3.0, 3.0, 3.0]
   max_jerk_rad_s3: [10.0, 10.0, 10.0, 15.0, 15.0, 15.0]
-  standoff_m: 0.01
-  press_speed_m_s: 0.002
+  standoff_m: 0.003               # the guarded press starts this far above the planned surface
+  press_speed_m_s: 0.006
+  approach_speed_m_s: 0.05
+  retract_speed_m_s: 0.05
+  dwell_s: 0.1
 contact_detector:
   threshold_N: 5.0
   force_cap_N: 25.0

@@ -170,10 +170,27 @@ class GelSightConfig:
 
 @dataclass
 class WrenchNoiseConfig:
-    """Noise of the simulated wrist wrench, per sample (default: e-Series flange F/T sensor)."""
+    """Noise of the simulated wrist wrench: a preset, or ``custom`` with the σ fields below.
 
+    ``ft_sensor``: an e-Series flange F/T sensor, σ 0.5 N / 0.02 N·m white noise, 1 N offset.
+    ``cb3_estimated``: a CB3 estimating TCP force from joint currents, σ 3.5 N / 0.2 N·m, 5 N
+    offset (its "±10 N precision"). The offset is drawn once per run; the detector's tare
+    removes it."""
+
+    preset: str = "ft_sensor"
     force_sigma_N: float = 0.5
     torque_sigma_Nm: float = 0.02
+    offset_sigma_N: float = 1.0
+
+    def sigmas(self) -> tuple[float, float, float]:
+        """(force σ N, torque σ N·m, offset σ N) of the preset, or the fields for ``custom``."""
+        presets = {"ft_sensor": (0.5, 0.02, 1.0), "cb3_estimated": (3.5, 0.2, 5.0)}
+        if self.preset == "custom":
+            return self.force_sigma_N, self.torque_sigma_Nm, self.offset_sigma_N
+        return presets[self.preset]
+
+
+WRENCH_PRESETS = ("ft_sensor", "cb3_estimated", "custom")
 
 
 @dataclass
@@ -181,12 +198,16 @@ class SimUr5:
     """Simulated UR5: joint-space PD servo with gravity compensation, like the controller's servoJ.
 
     ``initial_q_rad`` is the start (home) configuration, chosen to keep the arm out of the camera's
-    view. Gains are per joint (N·m/rad, N·m·s/rad)."""
+    view. Gains are per joint (N·m/rad, N·m·s/rad). Commands arrive every ``control_period_s``
+    (a CB3 servos at 125 Hz). ``repeatability_m`` (the UR5's ±0.1 mm) blurs the flange poses the
+    controller reports at each touch."""
 
     initial_q_rad: list[float] = _list(2.24, -1.9, 1.9, -1.57, -1.57, 0.0)
     kp_Nm_per_rad: list[float] = _list(40000.0, 40000.0, 30000.0, 8000.0, 8000.0, 5000.0)
     kd_Nms_per_rad: list[float] = _list(800.0, 800.0, 600.0, 100.0, 100.0, 60.0)
     base_position_m: list[float] = _list(0.0, 0.0, 0.0)
+    control_period_s: float = 0.008
+    repeatability_m: float = 0.0001
     wrench_noise: WrenchNoiseConfig = field(default_factory=WrenchNoiseConfig)
 
 
@@ -225,24 +246,36 @@ class PlannerConfig:
 @dataclass
 class MotionLimits:
     """Joint-space limits for the trajectory source (well inside the UR5's 180°/s) and the
-    Cartesian speeds of the touch (m/s, m)."""
+    Cartesian motion of a touch (m, m/s, s): the guarded press starts ``standoff_m`` above the
+    planned surface (the camera's depth is good to about a millimetre); moves between targets
+    farther apart than ``near_m`` go via ``transit_clearance_m`` above the surface."""
 
     max_velocity_rad_s: list[float] = _list(1.0, 1.0, 1.0, 1.5, 1.5, 1.5)
     max_acceleration_rad_s2: list[float] = _list(2.0, 2.0, 2.0, 3.0, 3.0, 3.0)
     max_jerk_rad_s3: list[float] = _list(10.0, 10.0, 10.0, 15.0, 15.0, 15.0)
-    standoff_m: float = 0.01
-    press_speed_m_s: float = 0.002
-    retract_speed_m_s: float = 0.02
+    standoff_m: float = 0.003
+    press_speed_m_s: float = 0.006
+    approach_speed_m_s: float = 0.05
+    retract_speed_m_s: float = 0.05
+    dwell_s: float = 0.1
+    transit_clearance_m: float = 0.03
+    near_m: float = 0.025
 
 
 @dataclass
 class ContactDetectorConfig:
-    """Force-threshold contact detection along the pad normal (N, m, s)."""
+    """Force-threshold contact detection along the pad normal (N, m, s; samples are control
+    ticks). With ``use_gel_signal`` the GelSight's view (``gel_contact_fraction`` of the pad
+    indented) is a second contact signal — for CB3 arms, whose force is estimated."""
 
     threshold_N: float = 5.0
     force_cap_N: float = 25.0
     travel_limit_m: float = 0.015
     timeout_s: float = 15.0
+    tare_samples: int = 5
+    filter_samples: int = 3
+    use_gel_signal: bool = False
+    gel_contact_fraction: float = 0.3
 
 
 @dataclass
@@ -307,6 +340,12 @@ def validate(scenario: Scenario) -> Scenario:
     if isinstance(arm, SimUr5):
         _check_vector(arm.kp_Nm_per_rad, "arm.kp_Nm_per_rad", 6)
         _check_vector(arm.kd_Nms_per_rad, "arm.kd_Nms_per_rad", 6)
+        if arm.wrench_noise.preset not in WRENCH_PRESETS:
+            raise ScenarioError(f"arm.wrench_noise.preset: must be one of {WRENCH_PRESETS}, got "
+                                f"{arm.wrench_noise.preset!r}")
+        if not 0 < arm.control_period_s <= 0.1:
+            raise ScenarioError(f"arm.control_period_s: must be in (0, 0.1], got "
+                                f"{arm.control_period_s}")
     else:
         if arm.controller not in ("cb3", "e-series"):
             raise ScenarioError(f"arm.controller: must be cb3 or e-series, got {arm.controller!r}")

@@ -43,9 +43,20 @@ def test_holds_position_for_one_second_with_small_wrench(station):
     state = diagram.GetOutputPort("ur5.state_estimated").Eval(context)
     assert np.abs(state[:6] - q_home).max() < 1e-4
     assert np.abs(state[6:]).max() < 1e-3
-    # The sensor's weight is tared: at rest only noise remains (σ 0.5 N per axis).
+    # The sensor's weight is tared: at rest only the run's offset and noise remain.
     force = diagram.GetOutputPort("ur5.wrench_measured").Eval(context)[3:]
-    assert np.linalg.norm(force) < 2.5
+    assert np.linalg.norm(force) < 6.0
+
+
+def test_wrench_at_rest_is_zero_without_noise():
+    scenario = load_scenario(data="arm: !SimUr5\n  wrench_noise: {preset: custom, force_sigma_N: 0.0, "
+                                  "torque_sigma_Nm: 0.0, offset_sigma_N: 0.0}\n")
+    diagram = MakeInspectionStation(scenario)
+    context = diagram.CreateDefaultContext()
+    diagram.GetInputPort("ur5.position").FixValue(context, scenario.arm.initial_q_rad)
+    Simulator(diagram, context).AdvanceTo(0.5)
+    wrench = diagram.GetOutputPort("ur5.wrench_measured").Eval(context)
+    assert np.abs(wrench[3:]).max() < 0.05 and np.abs(wrench[:3]).max() < 0.01
 
 
 def test_believed_camera_pose_is_off_by_the_configured_hand_eye_error(station):

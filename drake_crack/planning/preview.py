@@ -25,8 +25,9 @@ def run_plan_preview(scenario_path: str | None, structure: str | None, out_dir: 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     capture = capture_rgbd(scenario)
-    model, _, _ = load_weights(weights, "vision")
-    mask = predict_probability(model, capture.rgb, resolve_precision("auto")) > 0.5
+    model, config, _ = load_weights(weights, "vision")
+    mask = predict_probability(model, capture.rgb, resolve_precision("auto"),
+                               config.input_scale) > 0.5
     params = planning_params(scenario.planner)
     info = capture.info
     plan = plan_contacts(mask, capture.depth_m, info.camera_K, info.X_WC_believed, params)

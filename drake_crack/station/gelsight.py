@@ -26,9 +26,10 @@ against crack walls; tactile image synthesis must apply that perspective, so tha
 through ``K`` and Z_c carries the model's real error.
 
 The paper's sensor (Yuan et al., as used by Jiang et al.): flat pad, view 14 mm × 10.5 mm, 30 Hz,
-20–30 µm resolution, 640×480 tactile images. Z_c (20 mm), the gel thickness (2.5 mm), the pad margin
-and the housing are our choices for a sensor of that size; the gel's hydroelastic modulus is chosen
-so that a 5 N press indents the gel about 0.5 mm.
+20–30 µm resolution, 640×480 tactile images. Z_c (20 mm), the gel thickness (4 mm), the pad margin
+and the housing are our choices for a sensor of that size. The gel's hydroelastic modulus
+(350 kPa) makes a 5 N press indent it about 0.25 mm and 25 N about 1.6 mm, so the detector's
+25 N cap trips well before the gel is squeezed flat and the housing meets the surface.
 """
 
 from __future__ import annotations
@@ -63,14 +64,17 @@ class GelSightGeometry:
     image_width_px: int = 640
     image_height_px: int = 480
     Z_c_m: float = 0.020
-    gel_thickness_m: float = 0.0025
+    gel_thickness_m: float = 0.004
     pad_margin_m: float = 0.002
     length_m: float = 0.060
     housing_width_m: float = 0.032
     housing_height_m: float = 0.028
     mass_kg: float = 0.25
-    gel_hydroelastic_modulus_pa: float = 5.0e4
+    gel_hydroelastic_modulus_pa: float = 3.5e5
     gel_hunt_crossley_dissipation_s_per_m: float = 5.0
+    # SAP's Kelvin–Voigt dissipation adds stiffness × this × approach speed: its 0.1 s default
+    # would double a slow press's force; silicone gel relaxes in milliseconds.
+    gel_relaxation_time_s: float = 0.002
     probe_distance_m: float = 1.0
 
     @property
@@ -143,13 +147,20 @@ def make_sdf_text(geometry: GelSightGeometry = GELSIGHT, scene_renderer: str = S
     X_pad = RigidTransform([0.0, 0.0, g.length_m - g.gel_thickness_m / 2])
     sdf.add_visual(link, "gel_pad_visual", X_pad, "box", (pad_w, pad_h, g.gel_thickness_m),
                    (0.85, 0.85, 0.88, 0.8), accepting_renderers=[scene_renderer])
-    pad = sdf.add_collision(link, PAD_COLLISION, X_pad, "box",
-                            (pad_w, pad_h, g.gel_thickness_m))
+    # A compliant box's pressure rises from its faces to its mid-plane and falls again beyond
+    # it, like a free block of rubber. The gel is glued to rigid acrylic instead, so the
+    # collision box is twice the gel's thickness with its mid-plane on the acrylic: over the
+    # whole gel the pressure grows with indentation, p = E·δ / gel thickness. Its hidden back
+    # half lies inside the housing (the same body, so they never collide).
+    X_collision = RigidTransform([0.0, 0.0, g.length_m - g.gel_thickness_m])
+    pad = sdf.add_collision(link, PAD_COLLISION, X_collision, "box",
+                            (pad_w, pad_h, 2 * g.gel_thickness_m))
     props = sdf.sub(pad, "drake:proximity_properties")
     sdf.sub(props, "drake:compliant_hydroelastic")
     sdf.sub(props, "drake:hydroelastic_modulus", sdf.fmt([g.gel_hydroelastic_modulus_pa]))
     sdf.sub(props, "drake:hunt_crossley_dissipation",
             sdf.fmt([g.gel_hunt_crossley_dissipation_s_per_m]))
+    sdf.sub(props, "drake:relaxation_time", sdf.fmt([g.gel_relaxation_time_s]))
     sdf.sub(props, "drake:mu_dynamic", "0.8")
     sdf.sub(props, "drake:mu_static", "0.8")
     for name, X in ((WEBCAM_FRAME, g.X_GC), (PAD_FACE_FRAME, g.X_GF)):

@@ -83,6 +83,9 @@ def _add_table(plant: MultibodyPlant, scenario: Scenario) -> None:
     props = ProximityProperties()
     AddContactMaterial(friction=CoulombFriction(TABLE_FRICTION, TABLE_FRICTION), properties=props)
     AddRigidHydroelasticProperties(resolution_hint=0.05, properties=props)
+    # As for the structure (structure_build.RELAXATION_TIME_S): no dissipation of its own.
+    props.AddProperty("material", "relaxation_time", 0.0)
+    props.AddProperty("material", "hunt_crossley_dissipation", 0.0)
     plant.RegisterCollisionGeometry(plant.world_body(), X_WT, box, "table", props)
     plant.RegisterVisualGeometry(plant.world_body(), X_WT, box, "table_visual",
                                  np.array([*table.color, 1.0]))
@@ -192,10 +195,11 @@ def MakeInspectionStation(scenario: Scenario, meshcat: Meshcat | None = None) ->
     scene_graph.AddRenderer(GEL_PROBE_RENDERER,
                             MakeRenderEngineVtk(RenderEngineVtkParams()))
 
-    # Arm: position commands → desired state for the plant's PD servo, plus gravity feed-forward.
+    # Arm: position commands (one per control period) → desired state for the plant's PD servo,
+    # plus gravity feed-forward.
     interpolator = builder.AddNamedSystem(
         "ur5.position_to_desired_state",
-        StateInterpolatorWithDiscreteDerivative(6, scenario.plant_config.time_step,
+        StateInterpolatorWithDiscreteDerivative(6, arm.control_period_s,
                                                 suppress_initial_transient=True))
     builder.Connect(interpolator.get_output_port(),
                     plant.get_desired_state_input_port(ur5_instance))

@@ -38,12 +38,15 @@ BAND_PX = 32
 GAP_SHADE = 0.22                    # gap interior colour = base colour × this
 PLA_DENSITY_KG_M3 = 1240.0
 FRICTION = 0.5
+# SAP adds the relaxation times of the two geometries in contact; left unset, a rigid part would
+# bring the plant's 0.1 s default and make every press feel ten times stiffer than the gel is.
+RELAXATION_TIME_S = 0.0
 # Outline vertices closer than this are merged: it keeps triangles well shaped and is far below
 # what either sensor resolves (GelSight ≈ 22 µm per pixel).
 SIMPLIFY_TOLERANCE_M = 2e-6
 WELD_DIGITS = 9
 # Bump when the geometry or texture code changes, so cached builds are rebuilt.
-BUILDER_VERSION = 2
+BUILDER_VERSION = 3
 
 
 @dataclass
@@ -364,6 +367,8 @@ def write_sdf(path: Path, model_name: str, obj_name: str, mass_kg: float, com: n
           <drake:rigid_hydroelastic/>
           <drake:mu_dynamic>{FRICTION}</drake:mu_dynamic>
           <drake:mu_static>{FRICTION}</drake:mu_static>
+          <drake:relaxation_time>{RELAXATION_TIME_S}</drake:relaxation_time>
+          <drake:hunt_crossley_dissipation>0</drake:hunt_crossley_dissipation>
         </drake:proximity_properties>
       </collision>
     </link>

@@ -1,7 +1,8 @@
 """The wrist wrench a force/torque sensor between the flange and the GelSight would measure.
 
 In simulation it is the reaction at the ``gelsight_mount`` weld, less the sensor's own weight
-(the tare a real sensor is zeroed with), plus noise. Inertial forces of the sensor during motion
+(the tare a real sensor is zeroed with), plus a per-run offset and white noise (presets in
+``scenario.WrenchNoiseConfig``). Inertial forces of the sensor during motion
 are not removed, as on a real sensor.
 """
 
@@ -46,8 +47,10 @@ class WristWrenchSensor(LeafSystem):
         self._p_CCm = sensor_body.default_com()
         self._mass = sensor_body.default_mass()
         self._gravity = plant.gravity_field().gravity_vector()
-        self._noise = noise
+        self._force_sigma, self._torque_sigma, offset_sigma = noise.sigmas()
         self._seed = seed
+        # A sensor offset drawn once per run (zeroing drift, current-model bias).
+        self._offset = np.random.default_rng([seed, 4]).normal(0.0, offset_sigma, 3)
         self._reaction = self.DeclareAbstractInputPort(
             "reaction_forces", plant.get_reaction_forces_output_port().Allocate())
         self._poses = self.DeclareAbstractInputPort(
@@ -59,6 +62,6 @@ class WristWrenchSensor(LeafSystem):
         X_WC = self._poses.Eval(context)[self._body_index]
         wrench = external_wrench_W(F, X_WC, self._p_CCm, self._mass, self._gravity)
         rng = np.random.default_rng([self._seed, 3, int(round(context.get_time() * 1e6))])
-        wrench[:3] += rng.normal(0.0, self._noise.torque_sigma_Nm, 3)
-        wrench[3:] += rng.normal(0.0, self._noise.force_sigma_N, 3)
+        wrench[:3] += rng.normal(0.0, self._torque_sigma, 3)
+        wrench[3:] += self._offset + rng.normal(0.0, self._force_sigma, 3)
         output.SetFromVector(wrench)

@@ -72,6 +72,14 @@ def load_folder(images_dir: str | Path, masks_dir: str | Path,
     return [load_sample(stem, i, m, meta) for stem, i, m in find_pairs(images_dir, masks_dir)]
 
 
+def rescale(sample: Sample, scale: float) -> Sample:
+    """The sample at ``scale`` of its resolution (area-averaged image, nearest-neighbour mask)."""
+    rgb = cv2.resize(sample.rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
+    mask = cv2.resize(sample.mask.astype(np.uint8), (rgb.shape[1], rgb.shape[0]),
+                      interpolation=cv2.INTER_NEAREST).astype(bool)
+    return Sample(sample.stem, rgb, mask)
+
+
 def split_by_stem(samples: list[Sample], val_fraction: float, seed: int
                   ) -> tuple[list[Sample], list[Sample]]:
     """A deterministic split: each sample's side depends on its stem and the seed only, so adding

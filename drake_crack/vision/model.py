@@ -17,6 +17,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+# Imported here, not where first used: it pulls in triton, whose native library crashes the
+# process when it loads after Drake's VTK renderer has rendered (seen with drake 1.51 + torch
+# 2.14.1). Importing this module before rendering keeps the order safe.
+import segmentation_models_pytorch as smp
 
 from drake_crack.vision.errors import WeightsError
 
@@ -34,6 +38,7 @@ class SegmentationModelConfig:
     output_stride: int = 16
     decoder_channels: int = 128
     crack_class_weight: float = 10.0
+    input_scale: float = 1.0       # images are resized by this before the network
 
 
 PAPER_VISION = SegmentationModelConfig(encoder="resnet101", output_stride=8,
@@ -42,8 +47,6 @@ CPU_VISION = SegmentationModelConfig()
 
 
 def build_model(config: SegmentationModelConfig) -> torch.nn.Module:
-    import segmentation_models_pytorch as smp
-
     return smp.DeepLabV3Plus(encoder_name=config.encoder, encoder_weights=None,
                              encoder_output_stride=config.output_stride,
                              decoder_channels=config.decoder_channels, classes=2)
@@ -122,8 +125,16 @@ def to_input(rgb: np.ndarray) -> torch.Tensor:
 
 
 def predict_probability(model: torch.nn.Module, rgb: np.ndarray,
-                        autocast_dtype: torch.dtype | None = None) -> np.ndarray:
-    """Crack probability (H, W) float32 for one RGB image of any size (padded internally)."""
+                        autocast_dtype: torch.dtype | None = None,
+                        input_scale: float = 1.0) -> np.ndarray:
+    """Crack probability (H, W) float32 for one RGB image of any size (padded internally; run at
+    ``input_scale`` of the image's resolution and brought back to it)."""
+    full_h, full_w = rgb.shape[:2]
+    if input_scale != 1.0:
+        import cv2
+
+        rgb = cv2.resize(np.ascontiguousarray(rgb[..., :3]), None, fx=input_scale,
+                         fy=input_scale, interpolation=cv2.INTER_AREA)
     h, w = rgb.shape[:2]
     pad_h = (-h) % INPUT_MULTIPLE_PX
     pad_w = (-w) % INPUT_MULTIPLE_PX
@@ -135,4 +146,9 @@ def predict_probability(model: torch.nn.Module, rgb: np.ndarray,
     with torch.inference_mode(), torch.autocast("cpu", dtype=autocast_dtype or torch.bfloat16,
                                                 enabled=autocast_dtype is not None):
         logits = model(x)[:, :, :h, :w].float()
-    return torch.softmax(logits, dim=1)[0, 1].numpy()
+    probability = torch.softmax(logits, dim=1)[0, 1].numpy()
+    if (h, w) != (full_h, full_w):
+        import cv2
+
+        probability = cv2.resize(probability, (full_w, full_h), interpolation=cv2.INTER_LINEAR)
+    return probability

@@ -39,9 +39,14 @@ class VisualCrackSegmenter(LeafSystem):
 
     def __init__(self, width: int, height: int, model: torch.nn.Module | None = None,
                  weights_path: str | Path = DEFAULT_VISION_WEIGHTS, threshold: float = 0.5,
-                 precision: str = "auto", capture_period_s: float | None = None):
+                 precision: str = "auto", capture_period_s: float | None = None,
+                 input_scale: float = 1.0):
         super().__init__()
-        self._model = model if model is not None else load_weights(weights_path, "vision")[0]
+        if model is None:
+            model, config, _ = load_weights(weights_path, "vision")
+            input_scale = config.input_scale
+        self._model = model
+        self._input_scale = input_scale
         self._threshold = threshold
         self._autocast = resolve_precision(precision)
         self.inference_count = 0
@@ -70,7 +75,8 @@ class VisualCrackSegmenter(LeafSystem):
     def segment(self, rgb: np.ndarray, time_s: float = 0.0) -> VisualSegmentation:
         """The network on one (H, W, 3|4) uint8 image (also usable without a Diagram)."""
         self.inference_count += 1
-        probability = predict_probability(self._model, rgb[..., :3], self._autocast)
+        probability = predict_probability(self._model, rgb[..., :3], self._autocast,
+                                          self._input_scale)
         return VisualSegmentation(probability, probability > self._threshold, time_s)
 
     def _capture(self, context, state) -> None:

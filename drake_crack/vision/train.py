@@ -25,7 +25,8 @@ from pydrake.common.yaml import yaml_dump_typed, yaml_load_typed
 from tqdm import tqdm
 
 from drake_crack.vision import metrics
-from drake_crack.vision.data import CropConfig, CropSampler, Sample, load_folder, split_by_stem
+from drake_crack.vision.data import (CropConfig, CropSampler, Sample, load_folder, rescale,
+                                     split_by_stem)
 from drake_crack.vision.model import (SegmentationModelConfig, build_model, predict_probability,
                                       resolve_precision, save_weights)
 
@@ -102,6 +103,8 @@ def train(config: TrainConfig) -> Path:
         torch.set_num_threads(config.threads)
     autocast_dtype = resolve_precision(config.precision)
     samples = _load_samples(config)
+    if config.model.input_scale != 1.0:
+        samples = [rescale(s, config.model.input_scale) for s in samples]
     train_set, val_set = split_by_stem(samples, config.val_fraction, config.seed)
     val_set = val_set[: config.max_val_images]
     sampler = CropSampler(train_set, config.crop, config.seed)

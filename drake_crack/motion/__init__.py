@@ -1,0 +1,1 @@
+"""Motion: UR5 inverse kinematics, jerk-limited trajectories, the guarded press and the touch sequence."""

@@ -1,0 +1,183 @@
+"""Force-threshold contact detection for the guarded press, and its Drake system.
+
+The logic (``DetectorLogic``, pure Python) follows one touch. On a new ``press_id`` it tares —
+averages the wrench over ``tare_samples`` control ticks while the arm stands still. In the
+``guard`` phase (the fast approach to the standoff, no contact expected) only the force cap
+applies. In the ``press`` phase each tick filters the force along the pad normal (moving average
+over ``filter_samples``) and latches with a reason:
+
+- ``force_threshold``: the filtered press force reached ``threshold_N`` (the touch succeeded);
+- ``gel_contact``: the GelSight saw contact (a share of the pad indented) before the force did —
+  a second contact signal for CB3 arms, whose force is estimated from joint currents
+  (σ ≈ 3.5 N), enabled by ``use_gel_signal``;
+- ``force_cap``: the *unfiltered* force passed ``force_cap_N`` (an obstacle; stop at once);
+- ``travel_limit``: the pad went ``travel_limit_m`` along its normal without contact;
+- ``timeout``: ``timeout_s`` passed.
+
+The press force is the component of the environment's force on the tool opposite the pad normal
+(the surface pushes the pad back towards the flange): positive when pressing.
+"""
+
+from __future__ import annotations
+
+import copy
+from collections import deque
+from dataclasses import dataclass, field, replace
+
+import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.math import RigidTransform
+from pydrake.systems.framework import LeafSystem
+
+IDLE, TARING, GUARDING, ARMED, LATCHED = "idle", "taring", "guarding", "armed", "latched"
+GUARD, PRESS = "guard", "press"
+FORCE_THRESHOLD, GEL_CONTACT = "force_threshold", "gel_contact"
+FORCE_CAP, TRAVEL_LIMIT, TIMEOUT = "force_cap", "travel_limit", "timeout"
+SUCCESS_REASONS = (FORCE_THRESHOLD, GEL_CONTACT)
+
+
+@dataclass(frozen=True)
+class DetectorParams:
+    threshold_N: float = 5.0
+    force_cap_N: float = 25.0
+    travel_limit_m: float = 0.015
+    timeout_s: float = 15.0
+    tare_samples: int = 5
+    filter_samples: int = 3
+    use_gel_signal: bool = False
+    gel_contact_fraction: float = 0.3
+
+
+@dataclass(frozen=True)
+class DetectorCommand:
+    """From the sequencer: watch a touch (a new ``press_id`` tares first) in ``phase`` guard or
+    press, or nothing (``press_id`` = 0)."""
+
+    press_id: int = 0
+    phase: str = GUARD
+    n_W: tuple[float, float, float] = (0.0, 0.0, -1.0)   # pad normal, out of the pad
+
+
+@dataclass(frozen=True)
+class DetectorStatus:
+    press_id: int = 0
+    mode: str = IDLE
+    reason: str = ""
+    press_force_N: float = 0.0        # filtered, at the latest tick (or at the latch)
+    travel_m: float = 0.0
+    time_s: float = 0.0               # of the latch, or of the latest tick
+
+
+@dataclass
+class DetectorLogic:
+    params: DetectorParams = field(default_factory=DetectorParams)
+
+    def __post_init__(self):
+        self.status = DetectorStatus()
+        self._tare: list[np.ndarray] = []
+        self._tare_force = np.zeros(3)
+        self._window: deque = deque(maxlen=self.params.filter_samples)
+        self._start_p = np.zeros(3)
+        self._start_t = 0.0
+        self._n = np.array([0.0, 0.0, -1.0])
+
+    def __deepcopy__(self, memo) -> "DetectorLogic":
+        # Called for every control tick (Drake clones abstract state): copy by hand, cheaply.
+        other = DetectorLogic.__new__(DetectorLogic)
+        other.params = self.params
+        other.status = self.status
+        other._tare = list(self._tare)
+        other._tare_force = self._tare_force
+        other._window = deque(self._window, maxlen=self.params.filter_samples)
+        other._start_p, other._start_t, other._n = self._start_p, self._start_t, self._n
+        return other
+
+    def step(self, command: DetectorCommand, time_s: float, force_W: np.ndarray,
+             p_WF: np.ndarray, gel_fraction: float | None = None) -> DetectorStatus:
+        """One control tick. ``force_W``: the environment's force on the tool (N, world);
+        ``p_WF``: measured pad-face position (m); ``gel_fraction``: share of the pad in contact
+        (only read when the gel signal is enabled)."""
+        s, p = self.status, self.params
+        # Copies: Drake hands out views of cached values that it overwrites later.
+        force_W, p_WF = np.array(force_W, float), np.array(p_WF, float)
+        if command.press_id == 0:
+            self.status = DetectorStatus()
+            return self.status
+        if command.press_id != s.press_id:                    # a new touch: start taring
+            self._tare = []
+            self._n = np.asarray(command.n_W, float)
+            s = self.status = DetectorStatus(press_id=command.press_id, mode=TARING,
+                                             time_s=time_s)
+        if s.mode == TARING:
+            self._tare.append(force_W)
+            if len(self._tare) >= p.tare_samples:
+                self._tare_force = np.mean(self._tare, axis=0)
+                self.status = DetectorStatus(press_id=s.press_id, mode=GUARDING, time_s=time_s)
+            return self.status
+        if s.mode == LATCHED:
+            return s
+        raw = -float((force_W - self._tare_force) @ self._n)
+        if s.mode == GUARDING:
+            if command.phase != PRESS:
+                reason = FORCE_CAP if raw >= p.force_cap_N else ""
+                self.status = replace(s, mode=LATCHED if reason else GUARDING, reason=reason,
+                                      press_force_N=raw, time_s=time_s)
+                return self.status
+            # The press starts here: travel and time count from this tick.
+            self._window.clear()
+            self._start_p, self._start_t = p_WF, time_s
+            s = replace(s, mode=ARMED)
+        self._window.append(raw)
+        filtered = float(np.mean(self._window))
+        travel = float((p_WF - self._start_p) @ self._n)
+        reason = ""
+        if raw >= p.force_cap_N:
+            reason = FORCE_CAP
+        elif filtered >= p.threshold_N:
+            reason = FORCE_THRESHOLD
+        elif p.use_gel_signal and gel_fraction is not None and \
+                gel_fraction >= p.gel_contact_fraction:
+            reason = GEL_CONTACT
+        elif travel >= p.travel_limit_m:
+            reason = TRAVEL_LIMIT
+        elif time_s - self._start_t >= p.timeout_s:
+            reason = TIMEOUT
+        self.status = DetectorStatus(press_id=s.press_id, mode=LATCHED if reason else ARMED,
+                                     reason=reason, press_force_N=filtered, travel_m=travel,
+                                     time_s=time_s)
+        return self.status
+
+
+class ForceContactDetector(LeafSystem):
+    """Inputs ``command`` (DetectorCommand), ``wrench_W`` (6: [τ; f], N·m, N, world),
+    ``X_WF`` (measured pad-face pose), ``gel_contact_fraction`` (1: share of the pad indented;
+    evaluated only while armed with the gel signal on, because it renders the gel).
+    Output ``status`` (DetectorStatus), from state, updated every ``period_s``."""
+
+    def __init__(self, params: DetectorParams, period_s: float):
+        super().__init__()
+        self._params = params
+        self._command = self.DeclareAbstractInputPort("command",
+                                                      AbstractValue.Make(DetectorCommand()))
+        self._wrench = self.DeclareVectorInputPort("wrench_W", 6)
+        self._X_WF = self.DeclareAbstractInputPort("X_WF", AbstractValue.Make(RigidTransform()))
+        self._gel = self.DeclareVectorInputPort("gel_contact_fraction", 1)
+        self._state = self.DeclareAbstractState(AbstractValue.Make(DetectorLogic(params)))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareAbstractOutputPort(
+            "status", lambda: AbstractValue.Make(DetectorStatus()),
+            lambda context, out: out.set_value(
+                context.get_abstract_state(self._state).get_value().status),
+            prerequisites_of_calc={self.abstract_state_ticket(self._state)})
+
+    def _update(self, context, state) -> None:
+        # The logic is small (a few samples): a deep copy keeps the context's state untouched.
+        logic = copy.deepcopy(context.get_abstract_state(self._state).get_value())
+        command = self._command.Eval(context)
+        gel = None
+        if (self._params.use_gel_signal and logic.status.mode == ARMED
+                and self._gel.HasValue(context)):
+            gel = float(self._gel.Eval(context)[0])
+        logic.step(command, context.get_time(), self._wrench.Eval(context)[3:],
+                   self._X_WF.Eval(context).translation(), gel)
+        state.get_mutable_abstract_state(self._state).set_value(logic)

@@ -1,0 +1,120 @@
+"""Analytic inverse kinematics of the UR5 (standard DH, ``drake_crack.station.ur5``).
+
+The closed form has up to 8 branches (shoulder left/right × wrist up/down × elbow up/down);
+it follows the standard derivation for the UR family (K. Hawkins, "Analytic Inverse Kinematics
+for the Universal Robots UR-5/UR-10 Arms", 2013): θ1 from the wrist centre, θ5 and θ6 from the
+flange orientation, θ3 and θ2 from the planar elbow, θ4 from what is left. Each branch is checked
+by forward kinematics, joint angles are wrapped to the joint limits' nearest equivalent of a
+reference configuration, and the chosen solution is the one closest to the current joints away
+from singularities. Pure functions: no Drake systems.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from pydrake.math import RigidTransform
+
+from drake_crack.station.ur5 import (DH_A_M, DH_ALPHA_RAD, DH_D_M, POSITION_LIMIT_RAD,
+                                     dh_forward_kinematics, dh_transform)
+
+# A branch whose forward kinematics misses the target by more than this is discarded.
+FK_TOLERANCE_M = 1e-6
+# |sin θ5| below this is the wrist singularity (θ6 and θ4 no longer separate).
+WRIST_SINGULAR = 1e-3
+# Minimum distances to the other two singularities: the wrist centre over the shoulder axis
+# (m), and the elbow stretched or folded (|sin θ3|).
+SHOULDER_SINGULAR_M = 0.02
+ELBOW_SINGULAR = 0.05
+
+UNREACHABLE = "unreachable"
+SINGULAR = "singular"
+
+
+@dataclass(frozen=True)
+class IkResult:
+    q: np.ndarray | None           # the chosen joint angles (rad), None when there is none
+    reason: str                    # "" on success, else why there is no solution
+    branches: int                  # how many valid branches there were
+
+
+def _wrap_near(q: np.ndarray, reference: np.ndarray) -> np.ndarray:
+    """Each angle shifted by multiples of 2π to be nearest its reference, kept in ±2π."""
+    q = reference + (q - reference + np.pi) % (2 * np.pi) - np.pi
+    q = np.where(q > POSITION_LIMIT_RAD, q - 2 * np.pi, q)
+    return np.where(q < -POSITION_LIMIT_RAD, q + 2 * np.pi, q)
+
+
+def ik_branches(X_0E: RigidTransform) -> list[np.ndarray]:
+    """All joint solutions (rad, each angle in (−π, π]) placing the flange at X_0E."""
+    T = X_0E.GetAsMatrix4()
+    d1, _, _, d4, d5, d6 = DH_D_M
+    a2, a3 = DH_A_M[1], DH_A_M[2]
+    p05 = T @ np.array([0.0, 0.0, -d6, 1.0])
+    r = np.hypot(p05[0], p05[1])
+    if r < abs(d4):
+        return []
+    psi = np.arctan2(p05[1], p05[0])
+    phi = np.arccos(np.clip(d4 / r, -1.0, 1.0))
+    solutions = []
+    for theta1 in (psi + phi + np.pi / 2, psi - phi + np.pi / 2):
+        s1, c1 = np.sin(theta1), np.cos(theta1)
+        cos5 = (T[0, 3] * s1 - T[1, 3] * c1 - d4) / d6
+        if abs(cos5) > 1.0 + 1e-9:
+            continue
+        for theta5 in (np.arccos(np.clip(cos5, -1, 1)), -np.arccos(np.clip(cos5, -1, 1))):
+            s5 = np.sin(theta5)
+            if abs(s5) < 1e-12:
+                theta6 = 0.0
+            else:
+                theta6 = np.arctan2((-T[0, 1] * s1 + T[1, 1] * c1) / s5,
+                                    (T[0, 0] * s1 - T[1, 0] * c1) / s5)
+            T01 = dh_transform(theta1, d1, 0.0, DH_ALPHA_RAD[0])
+            T45 = dh_transform(theta5, d5, 0.0, DH_ALPHA_RAD[4])
+            T56 = dh_transform(theta6, d6, 0.0, DH_ALPHA_RAD[5])
+            T14 = np.linalg.inv(T01) @ T @ np.linalg.inv(T45 @ T56)
+            px, pz = T14[0, 3], T14[1, 3]
+            reach = np.hypot(px, pz)
+            cos3 = (reach**2 - a2**2 - a3**2) / (2 * a2 * a3)
+            if abs(cos3) > 1.0 + 1e-9:
+                continue
+            for theta3 in (np.arccos(np.clip(cos3, -1, 1)), -np.arccos(np.clip(cos3, -1, 1))):
+                theta2 = np.arctan2(-pz, -px) - np.arcsin(np.clip(-a3 * np.sin(theta3) / reach,
+                                                                  -1, 1))
+                T12 = dh_transform(theta2, 0.0, a2, DH_ALPHA_RAD[1])
+                T23 = dh_transform(theta3, 0.0, a3, DH_ALPHA_RAD[2])
+                T34 = np.linalg.inv(T12 @ T23) @ T14
+                theta4 = np.arctan2(T34[1, 0], T34[0, 0])
+                q = np.array([theta1, theta2, theta3, theta4, theta5, theta6])
+                q = (q + np.pi) % (2 * np.pi) - np.pi
+                X = dh_forward_kinematics(q)[-1]
+                if (np.linalg.norm(X[:3, 3] - T[:3, 3]) < FK_TOLERANCE_M
+                        and np.abs(X[:3, :3] - T[:3, :3]).max() < 1e-6):
+                    solutions.append(q)
+    return solutions
+
+
+def singularity_margin(q: np.ndarray) -> float:
+    """How far from the UR's three singularities, as the smallest of: |sin θ5| / WRIST_SINGULAR,
+    the wrist centre's distance from the shoulder axis / SHOULDER_SINGULAR_M and
+    |sin θ3| / ELBOW_SINGULAR. Below 1 is too close."""
+    frames = dh_forward_kinematics(q)
+    wrist = frames[3][:3, 3]
+    return min(abs(np.sin(q[4])) / WRIST_SINGULAR, np.hypot(wrist[0], wrist[1]) /
+               SHOULDER_SINGULAR_M, abs(np.sin(q[2])) / ELBOW_SINGULAR)
+
+
+def solve_ik(X_0E: RigidTransform, q_current: np.ndarray) -> IkResult:
+    """The branch nearest ``q_current`` (weighted towards the big joints) that is within the
+    joint limits and away from singularities."""
+    q_current = np.asarray(q_current, float)
+    branches = [_wrap_near(q, q_current) for q in ik_branches(X_0E)]
+    if not branches:
+        return IkResult(None, UNREACHABLE, 0)
+    usable = [q for q in branches if singularity_margin(q) >= 1.0]
+    if not usable:
+        return IkResult(None, SINGULAR, len(branches))
+    weights = np.array([3.0, 3.0, 2.0, 1.0, 1.0, 0.5])
+    best = min(usable, key=lambda q: float(np.sum(weights * (q - q_current) ** 2)))
+    return IkResult(best, "", len(branches))

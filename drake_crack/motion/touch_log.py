@@ -1,0 +1,111 @@
+"""Touch records: what each press captured, kept in memory and written to the run folder as it
+happens (a crash mid-run keeps every captured touch)."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class TouchRecord:
+    """One touch. Poses are 4×4 homogeneous matrices (metres); X_WE is the *measured* flange
+    pose, X_WF_target the pad-face pose that was asked for. ``height_map`` is the GelSight
+    capture (None when the press did not reach contact)."""
+
+    index: int
+    target_id: int
+    edge: int                       # -1 when the target is not on a planned edge (passive scan)
+    label: str
+    reason: str                     # the detector's reason, or why the target was skipped
+    force_N: float
+    t_start_s: float                # robot (simulated) time the touch began
+    t_contact_s: float
+    t_end_s: float
+    wall_s: float                   # wall-clock seconds the touch took to simulate
+    q: np.ndarray
+    X_WE: np.ndarray
+    X_WF_target: np.ndarray
+    wrench_W: np.ndarray
+    height_map: np.ndarray | None = None
+
+    @property
+    def captured(self) -> bool:
+        return self.height_map is not None
+
+    @property
+    def robot_s(self) -> float:
+        return self.t_end_s - self.t_start_s
+
+    def summary(self) -> dict:
+        return {"index": self.index, "target_id": self.target_id, "edge": self.edge,
+                "label": self.label, "reason": self.reason, "force_N": round(self.force_N, 3),
+                "t_start_s": round(self.t_start_s, 4), "t_contact_s": round(self.t_contact_s, 4),
+                "t_end_s": round(self.t_end_s, 4), "robot_s": round(self.robot_s, 4),
+                "wall_s": round(self.wall_s, 3), "captured": self.captured,
+                "q": np.round(self.q, 6).tolist(), "X_WE": np.round(self.X_WE, 7).tolist(),
+                "X_WF_target": np.round(self.X_WF_target, 7).tolist(),
+                "wrench_W": np.round(self.wrench_W, 4).tolist()}
+
+
+@dataclass(frozen=True)
+class TouchLog:
+    """An append-only list of records. Appending returns a new log sharing the old records, and
+    copying (Drake clones abstract state on every update) shares them too: records are never
+    mutated, so a touch's 1.2 MB height map is never copied."""
+
+    records: tuple[TouchRecord, ...] = ()
+
+    def appended(self, record: TouchRecord) -> "TouchLog":
+        return TouchLog(self.records + (record,))
+
+    def __deepcopy__(self, memo) -> "TouchLog":
+        return TouchLog(self.records)
+
+
+@dataclass
+class TouchWriter:
+    """Writes ``touches/touch_NNN.npz`` and appends ``touches/manifest.jsonl`` per record."""
+
+    run_dir: Path | None
+    written: list[Path] = field(default_factory=list)
+
+    def write(self, record: TouchRecord) -> None:
+        if self.run_dir is None:
+            return
+        folder = Path(self.run_dir) / "touches"
+        folder.mkdir(parents=True, exist_ok=True)
+        path = folder / f"touch_{record.index:03d}.npz"
+        arrays = {"q": record.q, "X_WE": record.X_WE, "X_WF_target": record.X_WF_target,
+                  "wrench_W": record.wrench_W}
+        if record.height_map is not None:
+            arrays["height_map"] = record.height_map
+        tmp = path.with_name(path.stem + ".tmp.npz")
+        np.savez_compressed(tmp, **arrays)
+        tmp.replace(path)
+        with open(folder / "manifest.jsonl", "a") as manifest:
+            manifest.write(json.dumps({**record.summary(), "file": path.name}) + "\n")
+        self.written.append(path)
+
+
+def load_touches(run_dir: str | Path) -> list[TouchRecord]:
+    """Reads back the records of a run folder (also of a run that stopped part-way)."""
+    folder = Path(run_dir) / "touches"
+    records = []
+    manifest = folder / "manifest.jsonl"
+    if not manifest.exists():
+        return records
+    for line in manifest.read_text().splitlines():
+        meta = json.loads(line)
+        data = np.load(folder / meta["file"])
+        records.append(TouchRecord(
+            index=meta["index"], target_id=meta["target_id"], edge=meta["edge"],
+            label=meta["label"], reason=meta["reason"], force_N=meta["force_N"],
+            t_start_s=meta["t_start_s"], t_contact_s=meta["t_contact_s"],
+            t_end_s=meta["t_end_s"], wall_s=meta["wall_s"], q=data["q"], X_WE=data["X_WE"],
+            X_WF_target=data["X_WF_target"], wrench_W=data["wrench_W"],
+            height_map=data["height_map"] if "height_map" in data else None))
+    return records

@@ -1,0 +1,1 @@
+"""Tactile perception: GelSight images, tactile segmentation, false-positive rejection, reconstruction."""

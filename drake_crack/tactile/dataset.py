@@ -1,0 +1,131 @@
+"""``drake-crack make-dataset tactile``: GelSight images of random structures following the
+paper's protocol — grid touches with several sensor rotations — with ground-truth crack masks.
+
+Structures use seeds from 200 000 (disjoint from the defaults and from the vision data). They may
+carry painted fakes: under the pad those are flat, so they are true negatives here. Each structure
+is touched on a grid (the passive raster) at every rotation, at a random press depth; of those
+touches ``touches_per_structure`` are rendered, ``empty_share`` of them with no real crack in
+view. The split is by
+structure, as in the paper (370 / 174 of 544): the first ``train_fraction`` of the structures go
+to ``train/``, the rest to ``test/``.
+
+Ground truth: the real cracks' gap regions, projected into the webcam image from the true webcam
+pose at the pressed surface's depth — what the webcam sees, the same perspective the image
+synthesis applies.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+import numpy as np
+from pydrake.math import RigidTransform, RotationMatrix
+from tqdm import tqdm
+
+from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
+from drake_crack.scenario import load_scenario
+from drake_crack.station.gelsight import webcam_K
+from drake_crack.station.projection import polygon_mask
+from drake_crack.station.structure_spec import random_spec
+from drake_crack.tactile.probe import KinematicProbe
+from drake_crack.tactile.synthesis import TactileRenderer
+
+FIRST_SEED = 200_000
+
+
+@dataclass(frozen=True)
+class TactileDatasetParams:
+    structures: int = 24
+    train_fraction: float = 2.0 / 3.0
+    press_depth_m: tuple[float, float] = (0.00015, 0.0006)
+    touches_per_structure: int = 30
+    empty_share: float = 0.15             # of the touches, those whose view holds no crack
+    grid_overlap: float = 0.0
+    yaw_deg: tuple[float, ...] = (0.0, 60.0, 120.0)
+
+
+def _write(folder: Path, stem: str, image: np.ndarray, mask: np.ndarray, meta: dict) -> None:
+    for sub in ("images", "masks", "meta"):
+        (folder / sub).mkdir(parents=True, exist_ok=True)
+    cv2.imwrite(str(folder / "images" / f"{stem}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(folder / "masks" / f"{stem}.png"), mask.astype(np.uint8) * 255)
+    tmp = folder / "meta" / f"{stem}.tmp"
+    tmp.write_text(json.dumps(meta))
+    os.replace(tmp, folder / "meta" / f"{stem}.json")
+
+
+def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
+                           renderer: TactileRenderer) -> int:
+    """All touches of structure ``k``; returns how many were kept. Skips a finished structure."""
+    seed = FIRST_SEED + k
+    split = "train" if k < round(params.structures * params.train_fraction) else "test"
+    folder = out / split
+    done_marker = out / "done" / f"{seed}"
+    if done_marker.exists():
+        return int(done_marker.read_text())
+    spec = random_spec(seed, name=f"t{seed}")
+    (out / "specs").mkdir(parents=True, exist_ok=True)
+    spec_path = out / "specs" / f"{seed}.yaml"
+    spec_path.write_text(spec.to_yaml())
+    scenario = load_scenario()
+    scenario.random_seed = seed
+    scenario.structure.spec = str(spec_path)
+    probe = KinematicProbe(scenario)
+    gt = probe.info.structure.load_ground_truth()
+    gaps = [{"exterior": r["exterior"], "interiors": r["interiors"]} for r in gt["gap_regions"]]
+    rng = np.random.default_rng([seed, 0x7AC])
+    targets = passive_targets(spec.size_m, probe.info.X_WS,
+                              PassiveScanParams(overlap=params.grid_overlap,
+                                                yaw_deg=params.yaw_deg)).targets
+    shape = (renderer.geometry.image_height_px, renderer.geometry.image_width_px)
+    K = webcam_K(renderer.geometry)
+    candidates = {True: [], False: []}
+    for i, target in enumerate(targets):
+        depth = rng.uniform(*params.press_depth_m)
+        yaw_jitter = np.deg2rad(rng.uniform(-10, 10))
+        # Pressing: the pad face goes ``depth`` past the surface along its own z.
+        X_WF = target.X_WF @ RigidTransform(RotationMatrix.MakeZRotation(yaw_jitter),
+                                            [0.0, 0.0, depth])
+        X_WC = probe.place(X_WF)
+        if X_WC is None:
+            continue
+        mask = polygon_mask(gaps, X_WC.inverse() @ probe.info.X_WS, K, shape)
+        candidates[bool(mask.any())].append((i, X_WF, depth, mask))
+    n_empty = min(len(candidates[False]), round(params.touches_per_structure *
+                                                params.empty_share))
+    n_crack = min(len(candidates[True]), params.touches_per_structure - n_empty)
+    chosen = ([candidates[True][j] for j in rng.choice(len(candidates[True]), n_crack,
+                                                         replace=False)] +
+              [candidates[False][j] for j in rng.choice(len(candidates[False]), n_empty,
+                                                          replace=False)])
+    for i, X_WF, depth, mask in chosen:
+        probe.place(X_WF)
+        image = renderer.render(probe.height_map(), np.random.default_rng([seed, i]))
+        _write(folder, f"{seed}_{i:03d}", image, mask,
+               {"structure_seed": seed, "touch": i, "press_depth_m": depth,
+                "crack_fraction": float(mask.mean()), "X_WF": X_WF.GetAsMatrix4().tolist()})
+    kept = len(chosen)
+    done_marker.parent.mkdir(parents=True, exist_ok=True)
+    done_marker.write_text(str(kept))
+    return kept
+
+
+def make_tactile_dataset(out_dir: str | Path,
+                         params: TactileDatasetParams = TactileDatasetParams()) -> Path:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    renderer = TactileRenderer()
+    counts = {}
+    for k in tqdm(range(params.structures), desc="tactile structures", unit="structure"):
+        counts[FIRST_SEED + k] = make_structure_touches(out, k, params, renderer)
+    n_train = round(params.structures * params.train_fraction)
+    summary = {"kind": "tactile", "first_seed": FIRST_SEED, "params": asdict(params),
+               "train_images": sum(v for s, v in counts.items() if s < FIRST_SEED + n_train),
+               "test_images": sum(v for s, v in counts.items() if s >= FIRST_SEED + n_train),
+               "per_structure": {str(k): v for k, v in counts.items()}}
+    (out / "dataset.json").write_text(json.dumps(summary, indent=1))
+    return out

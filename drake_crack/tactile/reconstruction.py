@@ -1,0 +1,101 @@
+"""World-frame crack reconstruction from tactile masks (paper Sec. III-B).
+
+Each crack pixel (u, v) of a touch's tactile mask is a point on the gel surface, modelled as the
+plane Z_c in front of the webcam: P_C = Z_c · K⁻¹ [u, v, 1]. It goes to the world through the
+touch's measured flange pose and the believed webcam mounting: P_W = X_WE · X_EC · P_C.
+
+Per touch the mask gives its boundary (the crack outline) and its skeleton with the local width
+(twice the distance from the skeleton to the boundary, in gel-plane pixels of 14 mm / 640). All
+touches are merged into world points; ``crack_polylines`` orders an edge's centreline points along
+the planned edge. Pure functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from pydrake.math import RigidTransform
+from skimage.morphology import skeletonize
+
+from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
+
+# Crack regions smaller than this (pixels) in a tactile mask are speckle, not cracks.
+MIN_REGION_PX = 30
+
+
+@dataclass
+class TouchReconstruction:
+    """One touch, in the world frame (metres)."""
+
+    outline_W: np.ndarray              # (N, 3) boundary points of the crack regions
+    centreline_W: np.ndarray           # (M, 3) skeleton points
+    width_m: np.ndarray                # (M,) local width at each skeleton point
+
+
+@dataclass
+class Reconstruction:
+    outline_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    centreline_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
+    width_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    touches: int = 0
+
+
+def pixels_to_webcam(pixels_rc: np.ndarray, geometry: GelSightGeometry = GELSIGHT) -> np.ndarray:
+    """(row, col) tactile pixels → points on the gel plane in the webcam frame (metres)."""
+    K = webcam_K(geometry)
+    uv1 = np.column_stack([pixels_rc[:, 1], pixels_rc[:, 0], np.ones(len(pixels_rc))])
+    return geometry.Z_c_m * (uv1 @ np.linalg.inv(K).T)
+
+
+def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
+                      geometry: GelSightGeometry = GELSIGHT) -> TouchReconstruction:
+    mask = np.asarray(mask, bool)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+    keep = np.zeros(count, bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= MIN_REGION_PX
+    mask = keep[labels]
+    X_WC = X_WE @ X_EC
+    if not mask.any():
+        empty = np.zeros((0, 3))
+        return TouchReconstruction(empty, empty, np.zeros(0))
+    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+    boundary = np.concatenate([c[:, 0, ::-1] for c in contours]).astype(float)   # (row, col)
+    # Contours run through the outermost crack pixels; the edge lies half a pixel further out,
+    # which is below the resolution that matters here and keeps the outline on crack pixels.
+    distance = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    skeleton = skeletonize(mask)
+    rows, cols = np.nonzero(skeleton)
+    pixel_m = geometry.view_width_m / geometry.image_width_px
+    width = 2.0 * distance[rows, cols] * pixel_m
+    R, p = X_WC.rotation().matrix(), X_WC.translation()
+    to_world = lambda pc: pc @ R.T + p  # noqa: E731 - a two-line transform
+    return TouchReconstruction(
+        outline_W=to_world(pixels_to_webcam(boundary, geometry)),
+        centreline_W=to_world(pixels_to_webcam(np.column_stack([rows, cols]).astype(float),
+                                               geometry)),
+        width_m=width)
+
+
+def merge(touches: list[TouchReconstruction]) -> Reconstruction:
+    if not touches:
+        return Reconstruction()
+    return Reconstruction(outline_W=np.concatenate([t.outline_W for t in touches]),
+                          centreline_W=np.concatenate([t.centreline_W for t in touches]),
+                          width_m=np.concatenate([t.width_m for t in touches]),
+                          touches=len(touches))
+
+
+def order_along(points_W: np.ndarray, polyline_W: np.ndarray) -> np.ndarray:
+    """Indices ordering ``points_W`` by their arc-length position along ``polyline_W``."""
+    seg_a, seg_b = polyline_W[:-1], polyline_W[1:]
+    d = seg_b - seg_a
+    lengths = np.linalg.norm(d, axis=1)
+    start = np.concatenate([[0.0], np.cumsum(lengths)[:-1]])
+    t = np.clip(np.einsum("nkj,kj->nk", points_W[:, None, :] - seg_a[None], d) /
+                np.maximum(lengths**2, 1e-18), 0, 1)
+    closest = seg_a[None] + t[..., None] * d[None]
+    k = np.argmin(np.linalg.norm(points_W[:, None, :] - closest, axis=2), axis=1)
+    s = start[k] + t[np.arange(len(points_W)), k] * lengths[k]
+    return np.argsort(s)

@@ -1,0 +1,47 @@
+"""False-positive rejection: deleting visual crack edges that touch found to be flat.
+
+The paper's rule: an edge is a false positive when *more than two* of its tactile images have a
+predicted crack area below 1/50 of the image. It can never reject an edge touched once or twice,
+and short fakes get one or two touches; so edges with at most ``max_empty_touches`` touches are
+decided by the share of empty touches instead (rejected when at least ``min_empty_share`` of them
+are empty). Both decisions are reported. Pure functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class RejectionParams:
+    min_area_fraction: float = 1.0 / 50.0      # a tactile mask below this is "no crack"
+    max_empty_touches: int = 2                 # the paper: reject on *more than* this many
+    max_empty_share: float = 0.5               # our rule for edges with few touches
+
+
+@dataclass(frozen=True)
+class EdgeVerdict:
+    edge: int
+    touches: int
+    empty_touches: int
+    rejected_paper: bool               # the paper's rule alone
+    rejected: bool                     # the paper's rule, plus ours for edges with few touches
+    rule: str                          # which rule decided ``rejected``
+
+
+def judge_edges(crack_fractions: dict[int, list[float]],
+                params: RejectionParams = RejectionParams()) -> dict[int, EdgeVerdict]:
+    """``crack_fractions``: per edge, the predicted crack-area fraction of each of its captured
+    tactile images."""
+    verdicts = {}
+    for edge, fractions in crack_fractions.items():
+        empty = sum(1 for f in fractions if f < params.min_area_fraction)
+        paper = empty > params.max_empty_touches
+        if not fractions:
+            rejected, rule = False, "untouched"      # nothing felt: keep what vision saw
+        elif len(fractions) <= params.max_empty_touches:
+            rejected, rule = empty / len(fractions) > params.max_empty_share, "empty_share"
+        else:
+            rejected, rule = paper, "paper"
+        verdicts[edge] = EdgeVerdict(edge, len(fractions), empty, paper, rejected, rule)
+    return verdicts

@@ -1,0 +1,121 @@
+"""GelSight image synthesis from the gel's height map (no calibration tables needed).
+
+The approach of Gomes et al. (as summarised in GUIDE.md): the elastomer spreads indentation, so
+the contact height map is blurred within the gel; surface normals come from its gradients; the
+coated gel is shaded with the Phong model under three coloured LEDs set around the pad (red,
+green, blue at 120°, low elevation, each falling off across the pad like a side-lit LED), over the
+image of the undeformed gel, plus sensor noise. Geometry alone decides the image: a painted fake
+under the pad is flat and gives a flat image; a real gap shows its edges.
+
+Perspective: ``gelsight.height_map`` is indexed by gel-plane point (the paper's flat-gel model).
+The webcam sees the pressed gel nearer, at Z_c − h, so the picture is magnified about the optical
+centre by Z_c / (Z_c − h). The magnification uses the median indentation of the contact (h varies
+by a fraction of a millimetre against Z_c = 20 mm); the reconstruction, which maps pixels back
+through Z_c, therefore carries the flat-gel model's real few-per-cent scale error.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+
+from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
+
+
+@dataclass(frozen=True)
+class TactileRenderParams:
+    elastomer_blur_px: float = 5.0             # ≈ 0.1 mm: the gel rounds the gap's edges
+    light_elevation_deg: float = 25.0
+    light_colors: tuple = ((1.0, 0.25, 0.2), (0.2, 1.0, 0.3), (0.25, 0.35, 1.0))
+    light_azimuths_deg: tuple = (90.0, 210.0, 330.0)
+    falloff: float = 0.35                      # LED brightness drop across the pad
+    ambient: float = 0.35
+    diffuse: float = 0.65
+    specular: float = 0.25
+    shininess: float = 12.0
+    albedo: tuple = (0.75, 0.72, 0.70)
+    texture_m: float = 3e-6                    # the contact surface's own roughness
+    noise_sigma: float = 2.0                   # 8-bit levels
+
+
+class TactileRenderer:
+    """Renders 8-bit RGB tactile images (rows × cols of the webcam) from height maps."""
+
+    def __init__(self, params: TactileRenderParams = TactileRenderParams(),
+                 geometry: GelSightGeometry = GELSIGHT):
+        self.params = params
+        self.geometry = geometry
+        h, w = geometry.image_height_px, geometry.image_width_px
+        self._pixel_m = geometry.view_width_m / w
+        K = webcam_K(geometry)
+        self._cu, self._cv = np.float32(K[0, 2]), np.float32(K[1, 2])
+        v, u = np.mgrid[0:h, 0:w].astype(np.float32)
+        self._u, self._v = u, v
+        elevation = np.deg2rad(params.light_elevation_deg)
+        azimuths = np.deg2rad(np.asarray(params.light_azimuths_deg, np.float32))
+        # Light directions (towards the lights) and Blinn half vectors with the webcam (at −z,
+        # looking up at the gel), one column per LED.
+        self._L = np.stack([np.cos(elevation) * np.cos(azimuths),
+                            np.cos(elevation) * np.sin(azimuths),
+                            np.full_like(azimuths, np.sin(elevation))]).astype(np.float32)
+        half = self._L + np.array([[0.0], [0.0], [1.0]], np.float32)
+        self._H = (half / np.linalg.norm(half, axis=0, keepdims=True)).astype(np.float32)
+        colors = np.asarray(params.light_colors, np.float32)                 # (lights, RGB)
+        albedo = np.asarray(params.albedo, np.float32)
+        self._diffuse_rgb = params.diffuse * colors * albedo                 # (lights, RGB)
+        self._specular_rgb = params.specular * colors
+        self._ambient_rgb = params.ambient * albedo
+        # Each LED is brighter on the side of the pad it sits on.
+        side = (((u - self._cu)[..., None] * np.cos(azimuths) +
+                 (v - self._cv)[..., None] * np.sin(azimuths)) / (w / 2))
+        self._gain = (1.0 + params.falloff * side).astype(np.float32).reshape(-1, len(azimuths))
+
+    def shade(self, height_m: np.ndarray) -> np.ndarray:
+        """Phong (Blinn) shading of the gel surface indented by ``height_m`` (float32 RGB 0..1),
+        in gel-plane pixels."""
+        p = self.params
+        scale = np.float32(1.0 / (8 * self._pixel_m))
+        gx = cv2.Sobel(height_m, cv2.CV_32F, 1, 0, ksize=3) * scale
+        gy = cv2.Sobel(height_m, cv2.CV_32F, 0, 1, ksize=3) * scale
+        # The gel is pushed towards the webcam (+h towards it): the normal tilts against the
+        # gradient.
+        inv = 1.0 / np.sqrt(gx * gx + gy * gy + np.float32(1.0))
+        normals = np.stack([-gx * inv, -gy * inv, inv], axis=-1).reshape(-1, 3)
+        lambert = np.maximum(normals @ self._L, 0) * self._gain
+        specular = np.maximum(normals @ self._H, 0) ** np.float32(p.shininess) * self._gain
+        image = lambert @ self._diffuse_rgb + specular @ self._specular_rgb + self._ambient_rgb
+        return image.reshape(*height_m.shape, 3)
+
+    def render(self, height_map_m: np.ndarray, rng: np.random.Generator | None = None
+               ) -> np.ndarray:
+        """The webcam's (H, W, 3) uint8 RGB image of the gel pressed as ``height_map_m``."""
+        p = self.params
+        h = np.asarray(height_map_m, np.float32)
+        contact = h > 0
+        if p.texture_m > 0 and rng is not None and contact.any():
+            grain = cv2.GaussianBlur(rng.standard_normal(h.shape, dtype=np.float32), (0, 0), 1.5)
+            h = h + np.where(contact, grain * np.float32(p.texture_m / (grain.std() + 1e-9)), 0)
+        if p.elastomer_blur_px > 0:
+            h = cv2.GaussianBlur(h, (0, 0), p.elastomer_blur_px)
+        image = self.shade(h)
+        if contact.any():
+            pressed = float(np.median(height_map_m[contact]))
+            scale = np.float32(1.0 - pressed / self.geometry.Z_c_m)
+            image = cv2.remap(image, self._cu + (self._u - self._cu) * scale,
+                              self._cv + (self._v - self._cv) * scale, cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_REPLICATE)
+        image *= 255.0
+        if p.noise_sigma > 0 and rng is not None:
+            image += np.float32(p.noise_sigma) * rng.standard_normal(image.shape, dtype=np.float32)
+        return np.clip(image, 0, 255).astype(np.uint8)
+
+    def magnification(self, height_map_m: np.ndarray) -> float:
+        """Z_c / (Z_c − h) of a capture: how much larger than the gel-plane model the webcam sees
+        the pressed surface."""
+        contact = height_map_m > 0
+        if not contact.any():
+            return 1.0
+        pressed = float(np.median(height_map_m[contact]))
+        return self.geometry.Z_c_m / (self.geometry.Z_c_m - pressed)

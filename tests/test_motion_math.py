@@ -1,0 +1,102 @@
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from drake_crack.motion.contact_detector import (ARMED, FORCE_CAP, FORCE_THRESHOLD, GEL_CONTACT,
+                                                 GUARDING, LATCHED, PRESS, TARING, TIMEOUT,
+                                                 TRAVEL_LIMIT, DetectorCommand, DetectorLogic,
+                                                 DetectorParams)
+from drake_crack.motion.ik import UNREACHABLE, ik_branches, singularity_margin, solve_ik
+from drake_crack.motion.trajectory import JointLimits, JointMove
+from drake_crack.station.ur5 import X_0E
+
+
+def test_every_random_configuration_is_among_its_ik_branches():
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        branches = ik_branches(X_0E(q))
+        assert 1 <= len(branches) <= 8
+        assert any(np.abs((b - q + np.pi) % (2 * np.pi) - np.pi).max() < 1e-6 for b in branches)
+        for b in branches:
+            X = X_0E(b)
+            assert np.linalg.norm(X.translation() - X_0E(q).translation()) < 1e-6
+
+
+def test_solve_ik_picks_the_branch_nearest_the_current_joints():
+    q = np.array([2.9, -1.25, 2.3, -2.6, -1.57, -1.7])
+    near = q + np.array([0.02, -0.01, 0.01, 0.02, -0.01, 0.03])
+    result = solve_ik(X_0E(q), near)
+    np.testing.assert_allclose(result.q, q, atol=1e-6)
+    assert result.branches >= 2
+
+
+def test_out_of_reach_pose_is_unreachable_not_an_exception():
+    result = solve_ik(RigidTransform([1.5, 0.0, 0.1]), np.zeros(6))
+    assert result.q is None and result.reason == UNREACHABLE
+
+
+def test_wrist_singular_configuration_has_no_margin():
+    q = np.array([0.3, -1.2, 1.5, -1.0, 0.0, 0.4])      # θ5 = 0: wrist singular
+    assert singularity_margin(q) < 1.0
+
+
+def test_joint_move_respects_limits_and_ends_at_the_goal():
+    limits = JointLimits((1.0,) * 6, (2.0,) * 6, (10.0,) * 6)
+    move = JointMove(np.zeros(6), np.array([0.8, -0.4, 0.2, 0.0, 0.1, -0.3]), limits)
+    times = np.linspace(0, move.duration_s, 400)
+    q = np.array([move.at(t) for t in times])
+    v = np.diff(q, axis=0) / np.diff(times)[:, None]
+    assert np.abs(v).max() <= 1.0 + 1e-2
+    np.testing.assert_allclose(move.at(move.duration_s + 1.0), [0.8, -0.4, 0.2, 0.0, 0.1, -0.3])
+    assert move.duration_s > 0.8 / 1.0
+
+
+def _press(params, forces, travel_per_tick=0.0, gel=None, dt=0.008):
+    logic = DetectorLogic(params)
+    command = DetectorCommand(press_id=1, phase=PRESS, n_W=(0.0, 0.0, -1.0))
+    statuses = []
+    for k, f_up in enumerate(forces):
+        # The surface pushes the pad up (+z): the environment's force on the tool is +z.
+        status = logic.step(command, k * dt, np.array([0.0, 0.0, f_up]),
+                            np.array([0.0, 0.0, -travel_per_tick * k]),
+                            None if gel is None else gel[k])
+        statuses.append(status)
+    return statuses
+
+
+def test_detector_tares_then_latches_on_the_filtered_press_force():
+    params = DetectorParams(threshold_N=5.0, tare_samples=5, filter_samples=3)
+    bias = 7.0                                   # a constant offset the tare removes
+    forces = [bias] * 5 + [bias + 0.8 * k for k in range(20)]
+    statuses = _press(params, forces)
+    assert statuses[0].mode == TARING and statuses[4].mode == GUARDING
+    assert statuses[5].mode == ARMED
+    latched = next(s for s in statuses if s.mode == LATCHED)
+    assert latched.reason == FORCE_THRESHOLD and 5.0 <= latched.press_force_N < 6.0
+
+
+def test_detector_stops_on_force_cap_travel_limit_timeout_and_gel():
+    cap = _press(DetectorParams(force_cap_N=25.0), [0.0] * 5 + [0.0, 30.0])
+    assert cap[-1].reason == FORCE_CAP
+    travel = _press(DetectorParams(travel_limit_m=0.01), [0.0] * 40, travel_per_tick=0.001)
+    assert next(s for s in travel if s.mode == LATCHED).reason == TRAVEL_LIMIT
+    timeout = _press(DetectorParams(timeout_s=0.1), [0.0] * 40)
+    assert next(s for s in timeout if s.mode == LATCHED).reason == TIMEOUT
+    gel = _press(DetectorParams(use_gel_signal=True), [0.0] * 12,
+                 gel=[0.0] * 8 + [0.5] * 4)
+    assert next(s for s in gel if s.mode == LATCHED).reason == GEL_CONTACT
+    ignored = _press(DetectorParams(use_gel_signal=False, timeout_s=1.0), [0.0] * 12,
+                     gel=[0.0] * 8 + [0.5] * 4)
+    assert all(s.mode != LATCHED for s in ignored)
+
+
+def test_guard_phase_trips_only_on_the_force_cap():
+    logic = DetectorLogic(DetectorParams(threshold_N=5.0, force_cap_N=25.0))
+    guard = DetectorCommand(press_id=1, n_W=(0.0, 0.0, -1.0))
+    for k in range(5):
+        logic.step(guard, 0.008 * k, np.zeros(3), np.zeros(3))
+    status = logic.step(guard, 0.05, np.array([0.0, 0.0, 12.0]), np.zeros(3))
+    assert status.mode == GUARDING                       # above the threshold: no latch
+    status = logic.step(guard, 0.06, np.array([0.0, 0.0, 26.0]), np.zeros(3))
+    assert status.mode == LATCHED and status.reason == FORCE_CAP

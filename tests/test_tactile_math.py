@@ -1,0 +1,74 @@
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from drake_crack.station.gelsight import GELSIGHT, webcam_K
+from drake_crack.tactile.reconstruction import reconstruct_touch
+from drake_crack.tactile.rejection import RejectionParams, judge_edges
+from drake_crack.tactile.synthesis import TactileRenderParams, TactileRenderer
+
+
+def _gap_mask(offset_m: float, width_m: float, angle_rad: float) -> np.ndarray:
+    """Pixels of a straight gap on the gel plane: its centreline at ``offset_m`` from the
+    optical axis, at ``angle_rad`` to the image's x axis."""
+    K = webcam_K()
+    v, u = np.mgrid[0:GELSIGHT.image_height_px, 0:GELSIGHT.image_width_px]
+    x = (u - K[0, 2]) / K[0, 0] * GELSIGHT.Z_c_m
+    y = (v - K[1, 2]) / K[1, 1] * GELSIGHT.Z_c_m
+    across = -np.sin(angle_rad) * x + np.cos(angle_rad) * y
+    return np.abs(across - offset_m) <= width_m / 2
+
+
+def test_straight_gap_reconstructs_to_its_world_line_and_width():
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi) @ RotationMatrix.MakeZRotation(0.4),
+                          [0.45, 0.02, 0.07])
+    X_EC = GELSIGHT.X_GC
+    offset, width, angle = 0.0015, 0.0012, 0.3
+    touch = reconstruct_touch(_gap_mask(offset, width, angle), X_WE, X_EC)
+    # The true line in the webcam frame, on the gel plane, then in the world.
+    X_WC = X_WE @ X_EC
+    direction_C = np.array([np.cos(angle), np.sin(angle), 0.0])
+    normal_C = np.array([-np.sin(angle), np.cos(angle), 0.0])
+    point_W = X_WC.multiply(normal_C * offset + [0, 0, GELSIGHT.Z_c_m])
+    direction_W = X_WC.rotation().multiply(direction_C)
+    rel = touch.centreline_W - point_W
+    distance = np.linalg.norm(rel - np.outer(rel @ direction_W, direction_W), axis=1)
+    interior = np.abs(rel @ direction_W) < 0.004          # away from the view's ends
+    assert distance[interior].max() <= 1e-4
+    assert np.median(touch.width_m[interior]) == pytest.approx(width, abs=1e-4)
+    assert len(touch.outline_W) > 0
+
+
+def test_empty_mask_reconstructs_to_nothing():
+    touch = reconstruct_touch(np.zeros((480, 640), bool), RigidTransform(), GELSIGHT.X_GC)
+    assert touch.centreline_W.shape == (0, 3) and touch.width_m.shape == (0,)
+
+
+def test_rejection_rules_on_hand_made_touches():
+    empty, crack = 0.001, 0.2
+    verdicts = judge_edges({
+        0: [crack] * 6,                              # a real crack
+        1: [empty] * 4,                              # a long painted fake
+        2: [empty, empty],                           # a short fake: the paper keeps it
+        3: [crack, empty],                           # one of two empty: kept
+        4: [crack] * 5 + [empty] * 3,                # more than two empty: the paper rejects
+        5: [],                                       # never touched
+    }, RejectionParams())
+    assert not verdicts[0].rejected and verdicts[1].rejected and verdicts[1].rule == "paper"
+    assert verdicts[2].rejected and not verdicts[2].rejected_paper
+    assert verdicts[2].rule == "empty_share"
+    assert not verdicts[3].rejected
+    assert verdicts[4].rejected_paper and verdicts[4].rejected
+    assert not verdicts[5].rejected and verdicts[5].rule == "untouched"
+
+
+def test_flat_press_gives_a_flat_image_and_a_gap_shows_edges():
+    renderer = TactileRenderer(TactileRenderParams(noise_sigma=0.0, texture_m=0.0))
+    flat = np.full((480, 640), 0.0004, np.float32)        # a painted fake: the gel is flat
+    untouched = renderer.render(np.zeros_like(flat)).astype(float)
+    assert np.abs(renderer.render(flat).astype(float) - untouched).max() <= 2.0
+    gap = flat.copy()
+    gap[:, 300:340] = 0.0                                 # a real gap: no contact over it
+    image = renderer.render(gap).astype(float)
+    difference = np.abs(image - untouched).max(axis=2)
+    assert difference[:, 280:300].max() > 30 and difference[:, 100:200].max() <= 2.0

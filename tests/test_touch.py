@@ -1,0 +1,119 @@
+"""The touch controller on the simulated station: presses, skips and stops."""
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.systems.analysis import Simulator
+
+from drake_crack.motion.builder import MakeTouchDiagram
+from drake_crack.motion.contact_detector import FORCE_CAP, FORCE_THRESHOLD, TRAVEL_LIMIT
+from drake_crack.motion.ik import UNREACHABLE
+from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
+from drake_crack.motion.sequencer import TouchTarget, TouchTargets
+from drake_crack.motion.touch_log import load_touches
+from drake_crack.scenario import load_scenario
+from drake_crack.station.station import station_info
+
+DOWN = RotationMatrix.MakeXRotation(np.pi)
+
+
+def _target(info, p_S, target_id, label, planned_height_m=0.0):
+    """A target on the structure's top face, planned ``planned_height_m`` above the truth."""
+    p_W = info.X_WS.multiply(np.array([p_S[0], p_S[1], planned_height_m]))
+    return TouchTarget(RigidTransform(DOWN, p_W), target_id, label=label)
+
+
+@pytest.fixture(scope="module")
+def touch_run(tmp_path_factory):
+    scenario = load_scenario()
+    info = station_info(scenario)
+    run_dir = tmp_path_factory.mktemp("touch_run")
+    targets = TouchTargets(True, (
+        _target(info, (-0.045, -0.04), 0, "flat"),
+        _target(info, (-0.034, -0.04), 1, "flat, near the first"),
+        TouchTarget(RigidTransform(DOWN, [1.4, 0.0, 0.05]), 2, label="out of reach"),
+        _target(info, (0.03, -0.035), 3, "into nothing", planned_height_m=0.02),
+        _target(info, (0.045, 0.03), 4, "obstacle", planned_height_m=-0.01),
+    ))
+    diagram = MakeTouchDiagram(scenario, targets, run_dir=run_dir)
+    context = diagram.CreateDefaultContext()
+    simulator = Simulator(diagram, context)
+    station = diagram.GetSubsystemByName("station")
+    wrench = station.GetOutputPort("ur5.wrench_measured")
+    station_context = station.GetMyContextFromRoot(context)
+    peak_up_N = 0.0
+    while diagram.GetOutputPort("done").Eval(context)[0] < 1.0 and context.get_time() < 40.0:
+        simulator.AdvanceTo(context.get_time() + 0.008)
+        peak_up_N = max(peak_up_N, wrench.Eval(station_context)[5])
+    log = diagram.GetOutputPort("touch_log").Eval(context)
+    return {r.label: r for r in log.records}, run_dir, peak_up_N, context.get_time()
+
+
+def test_press_latches_just_above_the_threshold_and_keeps_the_gel_shallow(touch_run):
+    records, _, _, _ = touch_run
+    for label in ("flat", "flat, near the first"):
+        r = records[label]
+        assert r.reason == FORCE_THRESHOLD and r.captured
+        assert 5.0 <= r.force_N <= 7.0
+        assert 0.0 < r.height_map.max() <= 0.0015
+        assert (r.height_map > 0).mean() > 0.95
+
+
+def test_near_touch_takes_less_than_two_and_a_half_robot_seconds(touch_run):
+    records, _, _, _ = touch_run
+    near = records["flat, near the first"]
+    assert near.robot_s <= 2.5
+    assert near.wall_s > 0
+
+
+def test_unreachable_target_is_skipped_with_its_reason(touch_run):
+    records, _, _, _ = touch_run
+    r = records["out of reach"]
+    assert r.reason == UNREACHABLE and not r.captured and r.robot_s == 0.0
+
+
+def test_press_into_nothing_stops_at_the_travel_limit(touch_run):
+    records, _, _, _ = touch_run
+    r = records["into nothing"]
+    assert r.reason == TRAVEL_LIMIT and not r.captured
+
+
+def test_hitting_an_obstacle_at_approach_speed_trips_the_force_cap(touch_run):
+    records, _, peak_up_N, _ = touch_run
+    r = records["obstacle"]
+    assert r.reason == FORCE_CAP and not r.captured
+    # The cap trips on the unfiltered force within one control tick of passing 25 N; the arm
+    # then needs a tick to turn round, so the peak is somewhat higher.
+    assert 25.0 <= r.force_N < 25.0 + 5.0
+    assert peak_up_N < 60.0
+
+
+def test_every_touch_is_on_disk_as_it_happened(touch_run):
+    records, run_dir, _, _ = touch_run
+    on_disk = {r.label: r for r in load_touches(run_dir)}
+    assert set(on_disk) == set(records)
+    np.testing.assert_array_equal(on_disk["flat"].height_map, records["flat"].height_map)
+    np.testing.assert_allclose(on_disk["flat"].X_WE, records["flat"].X_WE)
+
+
+def test_measured_flange_pose_is_off_by_about_the_repeatability(touch_run):
+    records, _, _, _ = touch_run
+    from drake_crack.station import ur5
+
+    r = records["flat"]
+    error = np.linalg.norm(r.X_WE[:3, 3] - ur5.X_0E(r.q).translation())
+    assert 0.0 < error < 0.0003
+
+
+def test_passive_raster_covers_the_part_with_several_rotations():
+    info = station_info(load_scenario())
+    size = (0.15, 0.10, 0.01)
+    targets = passive_targets(size, info.X_WS, PassiveScanParams(yaw_deg=(0.0, 60.0, 120.0)))
+    points = np.array([t.X_WF.translation() for t in targets.targets])
+    local = np.array([info.X_WS.inverse().multiply(p) for p in points])
+    assert len(targets.targets) % 3 == 0 and len(targets.targets) >= 300
+    assert np.all(np.abs(local[:, 0]) <= 0.075 - 0.007 + 1e-9)
+    assert np.all(np.abs(local[:, 1]) <= 0.05 - 0.007 + 1e-9)
+    np.testing.assert_allclose(local[:, 2], 0.0, atol=1e-12)
+    xs = np.unique(np.round(local[:, 0], 6))
+    assert np.diff(xs).max() <= 0.014 * 0.8 + 1e-9
