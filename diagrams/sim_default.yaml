@@ -34,8 +34,8 @@ camera:
     rotation_deg: 0.3
 gelsight:
   mount_error:                     # true sensor pose on the flange vs the CAD pose believed
-    translation_m: 0.0003
-    rotation_deg: 0.3
+    translation_m: 0.0001
+    rotation_deg: 0.1
 arm: !SimUr5
   initial_q_rad: [2.24, -1.9, 1.9, -1.57, -1.57, 0.0]
   control_period_s: 0.008          # CB3 servo rate, 125 Hz

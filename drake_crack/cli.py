@@ -54,9 +54,18 @@ def _make_dataset(args) -> int:
     if args.kind == "vision":
         from drake_crack.vision.dataset import FIRST_SEED, make_vision_dataset
 
+        if args.n is None:
+            raise ScenarioError("make-dataset vision: --n is required")
         out = make_vision_dataset(args.out, args.n, first_seed=args.first_seed or FIRST_SEED,
                                   scenario_path=args.scenario, workers=args.workers)
-    print(f"{args.kind} data set: {args.n} samples in {Path(out).resolve()}")
+        print(f"vision data set: {args.n} samples in {Path(out).resolve()}")
+    else:
+        from drake_crack.tactile.dataset import TactileDatasetParams, make_tactile_dataset
+
+        params = TactileDatasetParams() if args.n is None else TactileDatasetParams(
+            structures=args.n)
+        out = make_tactile_dataset(args.out, params)
+        print(f"tactile data set in {Path(out).resolve()} (train/ and test/, split by structure)")
     return 0
 
 
@@ -82,6 +91,11 @@ def _eval(args) -> int:
         from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 
         result = evaluate_vision(args.weights or DEFAULT_VISION_WEIGHTS, args.scenario, args.out)
+    else:
+        from drake_crack.tactile.evaluate import evaluate_tactile, format_table
+        from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
+
+        result = evaluate_tactile(args.weights or DEFAULT_TACTILE_WEIGHTS, args.data, args.out)
     if args.json:
         import json
 
@@ -89,6 +103,17 @@ def _eval(args) -> int:
     else:
         print(format_table(result))
         print(f"overlays and eval_{args.kind}.json in {Path(args.out).resolve()}")
+    return 0
+
+
+def _inspect(args) -> int:
+    from drake_crack.evaluation.run import format_metrics, run_inspection
+
+    result = run_inspection(args.scenario, args.structure, args.method, args.seed, args.out,
+                            args.meshcat)
+    print(format_metrics(result))
+    print(f"run folder: {Path(args.out).resolve()} (metrics.json, report.html, meshcat.html, "
+          "touches/)")
     return 0
 
 
@@ -132,8 +157,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_snapshot)
 
     p = sub.add_parser("make-dataset", help="render a training data set")
-    p.add_argument("kind", choices=("vision",))
-    p.add_argument("--n", type=int, required=True, help="number of samples")
+    p.add_argument("kind", choices=("vision", "tactile"))
+    p.add_argument("--n", type=int, default=None,
+                   help="vision: number of images; tactile: number of structures (default 24)")
     p.add_argument("--out", required=True, help="data set folder (an existing one is completed)")
     p.add_argument("--first-seed", type=int, default=None, help="seed of sample 0 (default 100000)")
     p.add_argument("--scenario", default=None, help="base scenario YAML")
@@ -141,7 +167,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_make_dataset)
 
     p = sub.add_parser("train", help="train a segmentation network")
-    p.add_argument("kind", choices=("vision",))
+    p.add_argument("kind", choices=("vision", "tactile"))
     p.add_argument("--config", required=True, help="training config YAML "
                                                    "(diagrams/train_vision_cpu.yaml)")
     p.add_argument("--data", default=None, help="override: generated data set folder")
@@ -153,13 +179,27 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=None)
     p.set_defaults(func=_train)
 
-    p = sub.add_parser("eval", help="evaluate a segmenter on the default structures")
-    p.add_argument("kind", choices=("vision",))
+    p = sub.add_parser("eval", help="evaluate a segmenter: vision on the default structures, "
+                                    "tactile on the held-out structures")
+    p.add_argument("kind", choices=("vision", "tactile"))
     p.add_argument("--weights", default=None, help="weights file (default: the shipped one)")
     p.add_argument("--scenario", default=None)
-    p.add_argument("--out", default="runs/eval_vision", help="folder for overlays and JSON")
+    p.add_argument("--data", default="data/tactile", help="tactile: the data set folder")
+    p.add_argument("--out", default=None, help="folder for overlays and JSON "
+                                               "(default runs/eval_<kind>)")
     p.add_argument("--json", action="store_true", help="print the metrics as JSON")
     p.set_defaults(func=_eval)
+
+    p = sub.add_parser("inspect", help="the full inspection: look, plan, touch, reject, "
+                                       "reconstruct; metrics and report")
+    p.add_argument("--scenario", default=None)
+    p.add_argument("--structure", default=None, help="override: default name or spec YAML")
+    p.add_argument("--method", default="active",
+                   choices=("active", "passive", "vision", "aligned-vision", "all"))
+    p.add_argument("--seed", type=int, default=None)
+    p.add_argument("--out", default="runs/inspect")
+    p.add_argument("--meshcat", action="store_true", help="serve Meshcat on localhost")
+    p.set_defaults(func=_inspect)
 
     p = sub.add_parser("plan", help="capture, segment and plan the contacts; draw the plan")
     p.add_argument("--scenario", default=None)
@@ -172,6 +212,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if getattr(args, "func", None) is _eval and args.out is None:
+        args.out = f"runs/eval_{args.kind}"
     try:
         return args.func(args)
     except (ScenarioError, StructureSpecError, DatasetError, WeightsError, DepthError) as e:

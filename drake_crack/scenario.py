@@ -161,11 +161,12 @@ class GelSightConfig:
     """The GelSight on the flange. Its geometry and intrinsics are fixed by the sensor
     (``drake_crack.station.gelsight.GELSIGHT``); what varies per set-up is how well its mount is
     known: the true sensor pose on the flange differs from the CAD pose the reconstruction
-    believes by ``mount_error`` (default 0.3 mm / 0.3°: a printed mount after a touch-probe
-    calibration — our estimate, not a vendor figure)."""
+    believes by ``mount_error`` (default 0.1 mm / 0.1°: a mount calibrated by touching a known
+    edge, as a sub-millimetre reconstruction needs — our estimate, not a vendor figure; at the gel
+    0.1° is another 0.1 mm)."""
 
     mount_error: PoseErrorConfig = field(
-        default_factory=lambda: PoseErrorConfig(translation_m=0.0003, rotation_deg=0.3))
+        default_factory=lambda: PoseErrorConfig(translation_m=0.0001, rotation_deg=0.1))
 
 
 @dataclass

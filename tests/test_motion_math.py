@@ -100,3 +100,53 @@ def test_guard_phase_trips_only_on_the_force_cap():
     assert status.mode == GUARDING                       # above the threshold: no latch
     status = logic.step(guard, 0.06, np.array([0.0, 0.0, 26.0]), np.zeros(3))
     assert status.mode == LATCHED and status.reason == FORCE_CAP
+
+
+def test_trajectory_source_follows_joint_goals_and_pad_lines():
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.systems.analysis import Simulator
+
+    from drake_crack.motion.trajectory import PadLine
+    from drake_crack.motion.trajectory_source import JointGoal, LineRequest, TrajectorySource
+    from drake_crack.station.gelsight import GELSIGHT
+
+    q0 = np.array([np.pi, -1.2, 1.8, -2.17, -1.57, 0.0])
+    limits = JointLimits((1.0,) * 6, (2.0,) * 6, (10.0,) * 6)
+    source = TrajectorySource(q0, RigidTransform(), GELSIGHT.X_GF, limits, 0.008)
+    context = source.CreateDefaultContext()
+    q1 = q0 + np.array([0.1, -0.05, 0.05, 0.0, 0.0, 0.2])
+    source.get_input_port().FixValue(context, JointGoal(1, tuple(q1)))
+    simulator = Simulator(source, context)
+    simulator.AdvanceTo(3.0)
+    np.testing.assert_allclose(source.GetOutputPort("position_command").Eval(context), q1,
+                               atol=1e-9)
+    assert source.GetOutputPort("status").Eval(context).done
+    # A pad line: the pad moves along −z of the world at 10 mm/s for 5 mm, then stops.
+    X_WF0 = X_0E(q1) @ GELSIGHT.X_GF
+    line = PadLine(X_WF0, np.array([0.0, 0.0, -1.0]), 0.01)
+    source.get_input_port().FixValue(context, LineRequest(2, line, 0.005))
+    simulator.AdvanceTo(3.25)
+    q = source.GetOutputPort("position_command").Eval(context)
+    p = (X_0E(q) @ GELSIGHT.X_GF).translation()
+    assert not source.GetOutputPort("status").Eval(context).done
+    assert 0.0015 < X_WF0.translation()[2] - p[2] < 0.0030
+    simulator.AdvanceTo(4.0)
+    q = source.GetOutputPort("position_command").Eval(context)
+    p = (X_0E(q) @ GELSIGHT.X_GF).translation()
+    np.testing.assert_allclose(X_WF0.translation() - p, [0, 0, 0.005], atol=1e-7)
+    assert source.GetOutputPort("status").Eval(context).done
+
+
+def test_timing_summary_counts_captured_touches():
+    from drake_crack.motion.touch_log import TouchRecord, timing_summary
+
+    def record(i, captured, start, end, wall):
+        return TouchRecord(i, i, 0, "", "force_threshold" if captured else "unreachable", 5.0,
+                           start, start, end, wall, np.zeros(6), np.eye(4), np.eye(4),
+                           np.zeros(6), np.zeros((2, 2, 3), np.uint8) if captured else None)
+
+    summary = timing_summary([record(0, True, 0.0, 1.5, 1.0), record(1, False, 1.5, 1.5, 0.0),
+                              record(2, True, 1.5, 3.5, 2.0)], 4.0, 3.2)
+    assert summary["touches"] == 3 and summary["captured"] == 2
+    assert summary["robot_s_per_touch_median"] == pytest.approx(1.75)
+    assert summary["real_time_factor"] == pytest.approx(1.25)

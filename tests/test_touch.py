@@ -93,6 +93,9 @@ def test_every_touch_is_on_disk_as_it_happened(touch_run):
     on_disk = {r.label: r for r in load_touches(run_dir)}
     assert set(on_disk) == set(records)
     np.testing.assert_array_equal(on_disk["flat"].height_map, records["flat"].height_map)
+    np.testing.assert_array_equal(on_disk["flat"].image, records["flat"].image)
+    assert records["flat"].image.shape == (480, 640, 3)
+    assert (run_dir / "touches" / f"touch_{records['flat'].index:03d}.png").exists()
     np.testing.assert_allclose(on_disk["flat"].X_WE, records["flat"].X_WE)
 
 
@@ -117,3 +120,30 @@ def test_passive_raster_covers_the_part_with_several_rotations():
     np.testing.assert_allclose(local[:, 2], 0.0, atol=1e-12)
     xs = np.unique(np.round(local[:, 0], 6))
     assert np.diff(xs).max() <= 0.014 * 0.8 + 1e-9
+
+
+def test_cb3_force_estimate_with_the_gel_as_second_contact_signal():
+    """With a CB3's current-based force (σ 3.5 N) the force threshold is raised out of the noise
+    and the GelSight's own view of contact ends the press."""
+    scenario = load_scenario(data="""
+arm: !SimUr5
+  wrench_noise: {preset: cb3_estimated}
+contact_detector:
+  threshold_N: 15.0
+  force_cap_N: 25.0
+  filter_samples: 5
+  use_gel_signal: true
+  gel_contact_fraction: 0.3
+""")
+    info = station_info(scenario)
+    diagram = MakeTouchDiagram(scenario, TouchTargets(True, (_target(info, (-0.045, -0.04), 0,
+                                                                       "flat"),)))
+    context = diagram.CreateDefaultContext()
+    simulator = Simulator(diagram, context)
+    while diagram.GetOutputPort("done").Eval(context)[0] < 1.0 and context.get_time() < 20.0:
+        simulator.AdvanceTo(context.get_time() + 0.1)
+    (record,) = diagram.GetOutputPort("touch_log").Eval(context).records
+    from drake_crack.motion.contact_detector import GEL_CONTACT
+
+    assert record.reason == GEL_CONTACT and record.captured
+    assert (record.height_map > 2e-5).mean() >= 0.3

@@ -1,6 +1,7 @@
-"""Wiring the touch controller (TouchSequencer + ForceContactDetector) to a station's ports.
+"""Wiring the touch controller to a station's ports.
 
-``AddTouchController`` connects to the station's contract ports only (``ur5.position``,
+``AddTouchController`` adds the sequencer, the TrajectorySource (ruckig) and the detector, and
+connects to the station's contract ports only (``ur5.position``,
 ``ur5.state_estimated``, ``ur5.wrench_measured``, ``gelsight.height_map``), so the same wiring
 serves the simulated and the hardware station. ``MakeTouchDiagram`` is station + controller +
 a fixed list of touch targets: the passive scan, or any hand-made set.
@@ -21,6 +22,7 @@ from drake_crack.motion.contact_detector import DetectorParams, ForceContactDete
 from drake_crack.motion.sequencer import SequencerParams, TouchSequencer, TouchTargets
 from drake_crack.motion.touch_log import TouchWriter
 from drake_crack.motion.trajectory import JointLimits
+from drake_crack.motion.trajectory_source import TrajectorySource
 from drake_crack.scenario import Scenario, SimUr5
 from drake_crack.station.gelsight import GELSIGHT
 from drake_crack.station.station import MakeInspectionStation
@@ -75,25 +77,32 @@ def control_period_s(scenario: Scenario) -> float:
 def AddTouchController(builder: DiagramBuilder, station: Diagram, scenario: Scenario,
                        run_dir: str | Path | None = None) -> tuple[TouchSequencer,
                                                                    ForceContactDetector]:
-    """Adds the sequencer and detector and connects them to the station. The sequencer's
-    ``targets`` input is left for the caller."""
+    """Adds the sequencer, the trajectory source and the detector, and connects them to the
+    station. The sequencer's ``targets`` input is left for the caller."""
     period = control_period_s(scenario)
+    q_home = np.asarray(scenario.arm.initial_q_rad)
+    X_WB = RigidTransform(scenario.arm.base_position_m)
     sequencer = builder.AddNamedSystem("touch_sequencer", TouchSequencer(
-        q_home=np.asarray(scenario.arm.initial_q_rad), X_WB=RigidTransform(
-            scenario.arm.base_position_m), X_EF=GELSIGHT.X_GF, limits=joint_limits(scenario),
-        params=sequencer_params(scenario), period_s=period,
-        writer=TouchWriter(Path(run_dir) if run_dir is not None else None)))
+        q_home=q_home, X_WB=X_WB, X_EF=GELSIGHT.X_GF, params=sequencer_params(scenario),
+        period_s=period, writer=TouchWriter(Path(run_dir) if run_dir is not None else None)))
+    source = builder.AddNamedSystem("trajectory_source", TrajectorySource(
+        q_home, X_WB, GELSIGHT.X_GF, joint_limits(scenario), period))
     detector = builder.AddNamedSystem("force_contact_detector",
                                       ForceContactDetector(detector_params(scenario), period))
     gel = builder.AddNamedSystem("gelsight.contact_fraction", GelContactFraction())
-    builder.Connect(sequencer.GetOutputPort("position_command"),
+    builder.Connect(sequencer.GetOutputPort("motion_request"), source.GetInputPort("request"))
+    builder.Connect(source.GetOutputPort("position_command"),
                     station.GetInputPort("ur5.position"))
+    builder.Connect(source.GetOutputPort("status"), sequencer.GetInputPort("motion_status"))
     builder.Connect(station.GetOutputPort("ur5.state_estimated"),
                     sequencer.GetInputPort("state_estimated"))
     builder.Connect(station.GetOutputPort("ur5.wrench_measured"),
                     sequencer.GetInputPort("wrench_W"))
-    builder.Connect(station.GetOutputPort("gelsight.height_map"),
-                    sequencer.GetInputPort("height_map"))
+    builder.Connect(station.GetOutputPort("gelsight.image"),
+                    sequencer.GetInputPort("tactile_image"))
+    if station.HasOutputPort("gelsight.height_map"):
+        builder.Connect(station.GetOutputPort("gelsight.height_map"),
+                        sequencer.GetInputPort("height_map"))
     builder.Connect(detector.GetOutputPort("status"), sequencer.GetInputPort("detector_status"))
     builder.Connect(sequencer.GetOutputPort("detector_command"), detector.GetInputPort("command"))
     builder.Connect(sequencer.GetOutputPort("X_WF_measured"), detector.GetInputPort("X_WF"))

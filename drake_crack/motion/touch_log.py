@@ -30,11 +30,12 @@ class TouchRecord:
     X_WE: np.ndarray
     X_WF_target: np.ndarray
     wrench_W: np.ndarray
+    image: np.ndarray | None = None
     height_map: np.ndarray | None = None
 
     @property
     def captured(self) -> bool:
-        return self.height_map is not None
+        return self.image is not None
 
     @property
     def robot_s(self) -> float:
@@ -68,7 +69,8 @@ class TouchLog:
 
 @dataclass
 class TouchWriter:
-    """Writes ``touches/touch_NNN.npz`` and appends ``touches/manifest.jsonl`` per record."""
+    """Writes ``touches/touch_NNN.png`` (the tactile image), ``touches/touch_NNN.npz`` (poses,
+    joints, wrench, height map) and appends ``touches/manifest.jsonl`` per record."""
 
     run_dir: Path | None
     written: list[Path] = field(default_factory=list)
@@ -83,6 +85,12 @@ class TouchWriter:
                   "wrench_W": record.wrench_W}
         if record.height_map is not None:
             arrays["height_map"] = record.height_map
+        if record.image is not None:
+            import cv2
+
+            arrays["image"] = record.image
+            cv2.imwrite(str(path.with_suffix(".png")), cv2.cvtColor(record.image,
+                                                                    cv2.COLOR_RGB2BGR))
         tmp = path.with_name(path.stem + ".tmp.npz")
         np.savez_compressed(tmp, **arrays)
         tmp.replace(path)
@@ -107,5 +115,19 @@ def load_touches(run_dir: str | Path) -> list[TouchRecord]:
             t_start_s=meta["t_start_s"], t_contact_s=meta["t_contact_s"],
             t_end_s=meta["t_end_s"], wall_s=meta["wall_s"], q=data["q"], X_WE=data["X_WE"],
             X_WF_target=data["X_WF_target"], wrench_W=data["wrench_W"],
+            image=data["image"] if "image" in data else None,
             height_map=data["height_map"] if "height_map" in data else None))
     return records
+
+
+def timing_summary(records: tuple[TouchRecord, ...] | list[TouchRecord], run_robot_s: float,
+                   run_wall_s: float) -> dict:
+    """Robot (simulated) and wall seconds per touch and for the run, and the real-time factor."""
+    captured = [r for r in records if r.captured]
+    robot = [r.robot_s for r in captured]
+    wall = [r.wall_s for r in captured]
+    return {"touches": len(records), "captured": len(captured),
+            "run_robot_s": round(run_robot_s, 3), "run_wall_s": round(run_wall_s, 3),
+            "real_time_factor": round(run_robot_s / run_wall_s, 3) if run_wall_s > 0 else None,
+            "robot_s_per_touch_median": round(float(np.median(robot)), 3) if robot else None,
+            "wall_s_per_touch_median": round(float(np.median(wall)), 3) if wall else None}

@@ -73,6 +73,7 @@ class ContactPlan:
     key_points: list[tuple[tuple[int, int], str]] = field(default_factory=list)
     skeleton: np.ndarray | None = None
     message: str = ""
+    capture_time_s: float = float("nan")     # of the capture it was planned from (the system's)
 
     def to_json(self) -> dict:
         """A JSON-ready summary (metres, world frame)."""

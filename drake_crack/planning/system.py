@@ -51,6 +51,7 @@ class ContactPlanner(LeafSystem):
         depth = self._depth.Eval(context).data[:, :, 0]
         plan = plan_contacts(segmentation.mask, depth, self._K, self._X_WC.Eval(context),
                              self._params)
+        plan.capture_time_s = segmentation.time_s
         self.plan_count += 1
         state.get_mutable_abstract_state(self._plan).set_value(plan)
         state.get_mutable_abstract_state(self._planned_capture).set_value(segmentation.time_s)

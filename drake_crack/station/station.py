@@ -12,6 +12,7 @@ port                        dir     what flows (units, frame)
 ``camera.rgb_image``        output  ImageRgba8U, 1280×720 by default
 ``camera.depth_image``      output  ImageDepth32F, metres, aligned to rgb, NaN = missing
 ``camera.X_WC_believed``    output  RigidTransform: the calibrated (not the true) camera pose
+``gelsight.image``          output  numpy (480, 640, 3) uint8 RGB: the GelSight webcam's frame
 ``gelsight.height_map``     output  numpy (480, 640) float32, gel indentation in metres
 ``gelsight.X_EC_believed``  output  RigidTransform: webcam C in the flange E, as calibrated
 ==========================  ======  =====================================================
@@ -46,6 +47,7 @@ from drake_crack.station.renderers import GEL_PROBE_RENDERER, SCENE_RENDERER
 from drake_crack.station.calibration import CAMERA_STREAM, GELSIGHT_MOUNT_STREAM, pose_error
 from drake_crack.station.rgbd_noise import RgbdNoise
 from drake_crack.station.structure_build import StructureFiles, structure_files
+from drake_crack.tactile.synthesis import GelSightImage, TactileRenderer
 from drake_crack.station.structure_spec import resolve_spec
 from drake_crack.station.wrist_wrench import WristWrenchSensor
 
@@ -244,6 +246,10 @@ def MakeInspectionStation(scenario: Scenario, meshcat: Meshcat | None = None) ->
     height = builder.AddNamedSystem("gelsight.height", gelsight.GelSightHeightMap())
     builder.Connect(probe.depth_image_32F_output_port(), height.get_input_port())
     builder.ExportOutput(height.get_output_port(), "gelsight.height_map")
+    tactile = builder.AddNamedSystem("gelsight.webcam",
+                                     GelSightImage(TactileRenderer(), scenario.random_seed))
+    builder.Connect(height.get_output_port(), tactile.get_input_port())
+    builder.ExportOutput(tactile.get_output_port(), "gelsight.image")
     mount_calibration = builder.AddNamedSystem(
         "gelsight.calibration", ConstantValueSource(AbstractValue.Make(info.X_EC_believed)))
     builder.ExportOutput(mount_calibration.get_output_port(), "gelsight.X_EC_believed")

@@ -11,6 +11,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import cv2
+import numpy as np
+
 
 @dataclass(frozen=True)
 class RejectionParams:
@@ -45,3 +48,37 @@ def judge_edges(crack_fractions: dict[int, list[float]],
             rejected, rule = paper, "paper"
         verdicts[edge] = EdgeVerdict(edge, len(fractions), empty, paper, rejected, rule)
     return verdicts
+
+
+def edge_crack_fractions(plan, records, results) -> dict[int, list[float]]:
+    """Per plan edge, the predicted crack fractions of the captured touches at its contacts
+    (a contact shared by edges counts for each). ``records``: TouchRecords whose ``target_id``
+    is the contact's index in ``plan.contacts``; ``results``: index → TactileResult."""
+    fractions: dict[int, list[float]] = {edge: [] for edge in plan.edges}
+    for record in records:
+        result = results.get(record.index)
+        if result is None or not record.captured:
+            continue
+        for edge in plan.contacts[record.target_id].edges:
+            fractions.setdefault(edge, []).append(result.crack_fraction)
+    return fractions
+
+
+def refine_mask(mask: np.ndarray, plan, rejected: set[int]) -> np.ndarray:
+    """The visual mask less the pixels of rejected edges: each mask pixel belongs to the edge
+    whose skeleton pixel is nearest to it."""
+    mask = np.asarray(mask, bool)
+    if not rejected or not plan.edge_pixels:
+        return mask.copy()
+    edge_of = np.zeros(mask.shape, np.int32)
+    for edge, pixels in plan.edge_pixels.items():
+        edge_of[pixels[:, 0], pixels[:, 1]] = edge + 1
+    seeds = (edge_of == 0).astype(np.uint8)
+    _, labels = cv2.distanceTransformWithLabels(seeds, cv2.DIST_L2, 5,
+                                                labelType=cv2.DIST_LABEL_PIXEL)
+    # Labels number the seed (zero) pixels; map each label back to that pixel's edge.
+    rows, cols = np.nonzero(seeds == 0)
+    label_to_edge = np.zeros(labels.max() + 1, np.int32)
+    label_to_edge[labels[rows, cols]] = edge_of[rows, cols] - 1
+    nearest_edge = label_to_edge[labels]
+    return mask & ~np.isin(nearest_edge, list(rejected))

@@ -20,6 +20,8 @@ from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
 
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
 
@@ -119,3 +121,25 @@ class TactileRenderer:
             return 1.0
         pressed = float(np.median(height_map_m[contact]))
         return self.geometry.Z_c_m / (self.geometry.Z_c_m - pressed)
+
+
+class GelSightImage(LeafSystem):
+    """The simulated GelSight webcam. Input ``height_map`` (numpy, metres, gel-plane pixels);
+    output ``image`` (numpy (H, W, 3) uint8 RGB). Noise is seeded by (seed, time), so the same
+    capture reads the same twice. Rendering runs only when the output is evaluated (a capture)."""
+
+    def __init__(self, renderer: TactileRenderer, seed: int):
+        super().__init__()
+        self._renderer = renderer
+        self._seed = seed
+        g = renderer.geometry
+        self._height = self.DeclareAbstractInputPort(
+            "height_map", AbstractValue.Make(np.zeros((g.image_height_px, g.image_width_px),
+                                                      np.float32)))
+        self.DeclareAbstractOutputPort(
+            "image", lambda: AbstractValue.Make(np.zeros((g.image_height_px, g.image_width_px, 3),
+                                                         np.uint8)), self._calc_image)
+
+    def _calc_image(self, context, output) -> None:
+        rng = np.random.default_rng([self._seed, 6, int(round(context.get_time() * 1e6))])
+        output.set_value(self._renderer.render(self._height.Eval(context), rng))

@@ -56,8 +56,10 @@ def load_sample(stem: str, image_path: Path, mask_path: Path, meta_dir: Path | N
         raise DatasetError(f"{mask_path}: mask is {mask.shape}, its image is {rgb.shape[:2]}")
     rgb = cv2.cvtColor(rgb, cv2.COLOR_BGR2RGB)
     meta = meta_dir / f"{stem}.json" if meta_dir is not None else None
-    if meta is not None and meta.exists():
-        r0, r1, c0, c1 = json.loads(meta.read_text())["roi_box"]
+    roi = json.loads(meta.read_text()).get("roi_box") if meta is not None and meta.exists() \
+        else None
+    if roi is not None:
+        r0, r1, c0, c1 = roi
         h, w = mask.shape
         r0, c0 = max(r0 - ROI_MARGIN_PX, 0), max(c0 - ROI_MARGIN_PX, 0)
         r1, c1 = min(r1 + ROI_MARGIN_PX, h), min(c1 + ROI_MARGIN_PX, w)

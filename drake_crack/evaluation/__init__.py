@@ -1,0 +1,1 @@
+"""Evaluation: metrics against the ground truth, baselines, the inspection run and its report."""

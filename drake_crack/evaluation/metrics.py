@@ -1,0 +1,118 @@
+"""Inspection metrics against the ground truth (pure functions).
+
+Reconstruction (the paper's Table III): for each reconstructed crack point, the shortest distance
+to the ground-truth crack outline — the real gaps' boundary on the top face, z_S = 0, so height
+errors count — summarised as mean, SD and max in mm; and *coverage*: the share of ground-truth
+centreline length within 0.5 mm of some reconstructed point, so that no method scores well by
+reconstructing little.
+
+Edges: a planned edge is *real* when most of its points lie within ``edge_match_m`` of a real
+crack's centreline, *fake* when they lie nearer a painted fake's, otherwise *spurious* (vision saw
+something that is neither).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from pydrake.math import RigidTransform
+from scipy.spatial import cKDTree
+
+COVERAGE_TOLERANCE_M = 0.0005
+CENTRELINE_STEP_M = 0.0001
+EDGE_MATCH_M = 0.003
+
+
+def to_structure_frame(points_W: np.ndarray, X_WS: RigidTransform) -> np.ndarray:
+    points_W = np.asarray(points_W, float).reshape(-1, 3)
+    return X_WS.inverse().multiply(points_W.T).T if len(points_W) else points_W
+
+
+def outline_segments(gt: dict) -> np.ndarray:
+    """(M, 2, 2) segments of every ring of the real gap regions, in the structure frame."""
+    segments = []
+    for region in gt["gap_regions"]:
+        for ring in [region["exterior"], *region["interiors"]]:
+            ring = np.asarray(ring, float)
+            segments.append(np.stack([ring[:-1], ring[1:]], axis=1))
+    return np.concatenate(segments) if segments else np.zeros((0, 2, 2))
+
+
+def distances_to_outline(points_S: np.ndarray, segments: np.ndarray,
+                         chunk: int = 4096) -> np.ndarray:
+    """3-D distance from points to the outline lying in the plane z_S = 0."""
+    points_S = np.asarray(points_S, float).reshape(-1, 3)
+    if len(points_S) == 0 or len(segments) == 0:
+        return np.full(len(points_S), np.nan)
+    a, b = segments[:, 0], segments[:, 1]
+    d = b - a
+    dd = np.maximum((d * d).sum(axis=1), 1e-18)
+    out = np.empty(len(points_S))
+    for start in range(0, len(points_S), chunk):
+        p = points_S[start:start + chunk, :2]
+        t = np.clip(((p[:, None, :] - a[None]) * d[None]).sum(axis=2) / dd[None], 0, 1)
+        closest = a[None] + t[..., None] * d[None]
+        planar = np.sqrt(((p[:, None, :] - closest) ** 2).sum(axis=2)).min(axis=1)
+        out[start:start + chunk] = np.hypot(planar, points_S[start:start + chunk, 2])
+    return out
+
+
+def sample_polyline(points: np.ndarray, step: float = CENTRELINE_STEP_M) -> np.ndarray:
+    points = np.asarray(points, float)
+    out = [points[:1]]
+    for a, b in zip(points[:-1], points[1:]):
+        n = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
+        out.append(a + (b - a) * (np.arange(1, n + 1)[:, None] / n))
+    return np.concatenate(out)
+
+
+def coverage(points_S: np.ndarray, gt: dict, tolerance_m: float = COVERAGE_TOLERANCE_M) -> float:
+    """Share of the real cracks' centreline length within ``tolerance_m`` (3-D) of a point."""
+    samples = [sample_polyline(c["centreline_m"]) for c in gt["real_cracks"]]
+    if not samples:
+        return 1.0
+    samples = np.concatenate(samples)
+    samples = np.column_stack([samples, np.zeros(len(samples))])
+    if len(points_S) == 0:
+        return 0.0
+    distance, _ = cKDTree(np.asarray(points_S, float)).query(samples)
+    return float((distance <= tolerance_m).mean())
+
+
+def reconstruction_scores(points_W: np.ndarray, gt: dict, X_WS: RigidTransform) -> dict:
+    points_S = to_structure_frame(points_W, X_WS)
+    if len(points_S) == 0:
+        return {"points": 0, "mean_mm": None, "sd_mm": None, "max_mm": None, "coverage": 0.0}
+    d = distances_to_outline(points_S, outline_segments(gt)) * 1e3
+    return {"points": int(len(points_S)), "mean_mm": round(float(np.mean(d)), 4),
+            "sd_mm": round(float(np.std(d)), 4), "max_mm": round(float(np.max(d)), 4),
+            "coverage": round(coverage(points_S, gt), 4)}
+
+
+def label_edges(edges_W: dict[int, np.ndarray], gt: dict, X_WS: RigidTransform,
+                match_m: float = EDGE_MATCH_M) -> dict[int, str]:
+    """``real`` / ``fake`` / ``spurious`` for each planned edge (see the module docstring)."""
+    def tree(records):
+        lines = [sample_polyline(r["centreline_m"]) for r in records]
+        return cKDTree(np.concatenate(lines)) if lines else None
+
+    real, fake = tree(gt["real_cracks"]), tree(gt["fakes"])
+    labels = {}
+    for edge, polyline in edges_W.items():
+        p = to_structure_frame(polyline, X_WS)[:, :2]
+        d_real = np.median(real.query(p)[0]) if real is not None else np.inf
+        d_fake = np.median(fake.query(p)[0]) if fake is not None else np.inf
+        if min(d_real, d_fake) > match_m:
+            labels[edge] = "spurious"
+        else:
+            labels[edge] = "real" if d_real <= d_fake else "fake"
+    return labels
+
+
+def edge_counts(labels: dict[int, str], rejected: set[int]) -> dict:
+    real = [e for e, k in labels.items() if k == "real"]
+    fake = [e for e, k in labels.items() if k == "fake"]
+    spurious = [e for e, k in labels.items() if k == "spurious"]
+    return {"real_total": len(real), "real_kept": sum(1 for e in real if e not in rejected),
+            "fake_total": len(fake), "fake_rejected": sum(1 for e in fake if e in rejected),
+            "spurious_total": len(spurious),
+            "spurious_rejected": sum(1 for e in spurious if e in rejected)}

@@ -1,0 +1,263 @@
+"""``drake-crack inspect``: one inspection run and its folder.
+
+``--method active`` simulates the whole inspection Diagram (``drake_crack.pipeline``) and, from
+the same capture, the two vision baselines (they cost no robot time); ``passive`` runs the raster
+scan through the same touch controller and reconstructs from every touch; ``all`` does both.
+
+The run folder: ``metrics.json``, ``report.html``, ``meshcat.html``, ``contact_plan.png``,
+``touches/`` (every tactile image and its manifest, written as captured; the passive scan's in
+``passive/touches/``), and ``status.json`` saying whether the run finished or where it stopped.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+import traceback
+from dataclasses import asdict
+from pathlib import Path
+
+import cv2
+import numpy as np
+from pydrake.geometry import Meshcat, MeshcatParams
+from pydrake.math import RigidTransform
+from pydrake.systems.analysis import Simulator
+from tqdm import tqdm
+
+from drake_crack.evaluation import metrics as M
+from drake_crack.evaluation.baselines import aligned_vision_points, vision_points
+from drake_crack.evaluation.report import edges_picture, top_view, write_report
+from drake_crack.motion.builder import MakeTouchDiagram
+from drake_crack.motion.passive_scan import passive_targets
+from drake_crack.motion.touch_log import timing_summary
+from drake_crack.pipeline import MakeInspectionDiagram
+from drake_crack.planning.picture import plan_overlay
+from drake_crack.scenario import Scenario, load_scenario
+from drake_crack.station.snapshot import ground_truth_overlay
+from drake_crack.station.structure_spec import resolve_spec
+from drake_crack.station.station import station_info
+from drake_crack.tactile.reconstruction import merge, reconstruct_touch
+from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
+from drake_crack.vision import metrics as pixel_metrics
+from drake_crack.vision.labels import camera_labels
+from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
+
+METHODS = ("active", "passive", "vision", "aligned-vision", "all")
+# After the sequencer is done, the tactile segmenter needs a tick to see the last touch.
+SETTLE_S = 0.05
+
+
+def _noise(scenario: Scenario) -> dict:
+    return {"camera": asdict(scenario.camera.noise),
+            "hand_eye_error": asdict(scenario.camera.hand_eye_error),
+            "gelsight_mount_error": asdict(scenario.gelsight.mount_error),
+            "wrench": asdict(scenario.arm.wrench_noise),
+            "repeatability_m": scenario.arm.repeatability_m}
+
+
+def _simulate_until_done(diagram, context, n_targets_of, limit_s: float, label: str) -> float:
+    """Advances until the ``done`` output is set; returns wall seconds. A progress bar follows the
+    touch log."""
+    simulator = Simulator(diagram, context)
+    simulator.Initialize()
+    start = time.perf_counter()
+    with tqdm(desc=label, unit="touch") as bar:
+        while diagram.GetOutputPort("done").Eval(context)[0] < 1.0:
+            if context.get_time() > limit_s:
+                raise RuntimeError(f"{label}: not done after {limit_s:g} simulated seconds")
+            simulator.AdvanceTo(context.get_time() + 0.25)
+            bar.total = n_targets_of(context) or None
+            bar.n = len(diagram.GetOutputPort("touch_log").Eval(context).records)
+            bar.refresh()
+        simulator.AdvanceTo(context.get_time() + SETTLE_S)
+    return time.perf_counter() - start
+
+
+def run_active(scenario: Scenario, out: Path, meshcat: Meshcat, vision_weights,
+               tactile_weights, limit_s: float) -> dict:
+    diagram = MakeInspectionDiagram(scenario, out, meshcat, vision_weights, tactile_weights)
+    context = diagram.CreateDefaultContext()
+    plan_port = diagram.GetOutputPort("contact_plan")
+    meshcat.StartRecording()
+    try:
+        wall = _simulate_until_done(diagram, context,
+                                    lambda c: len(plan_port.Eval(c).contacts), limit_s,
+                                    "active touches")
+    finally:
+        meshcat.StopRecording()
+        meshcat.PublishRecording()
+    station = diagram.GetSubsystemByName("station")
+    station_context = station.GetMyContextFromRoot(context)
+    return {"wall_s": wall, "robot_s": context.get_time(),
+            "segmentation": diagram.GetOutputPort("segmentation").Eval(context),
+            "plan": plan_port.Eval(context),
+            "log": diagram.GetOutputPort("touch_log").Eval(context),
+            "report": diagram.GetOutputPort("tactile_report").Eval(context),
+            "rgb": station.GetOutputPort("camera.rgb_image").Eval(station_context).data.copy(),
+            "depth": station.GetOutputPort("camera.depth_image").Eval(
+                station_context).data[..., 0].copy()}
+
+
+def run_passive(scenario: Scenario, out: Path, tactile_weights, limit_s: float) -> dict:
+    info = station_info(scenario)
+    spec = resolve_spec(scenario.structure.spec)
+    targets = passive_targets(spec.size_m, info.X_WS)
+    diagram = MakeTouchDiagram(scenario, targets, run_dir=out / "passive")
+    context = diagram.CreateDefaultContext()
+    wall = _simulate_until_done(diagram, context, lambda c: len(targets.targets), limit_s,
+                                "passive touches")
+    log = diagram.GetOutputPort("touch_log").Eval(context)
+    segmentation = TactileSegmentation(tactile_weights)
+    touches = [reconstruct_touch(segmentation.segment(r.image), RigidTransform(r.X_WE),
+                                 info.X_EC_believed) for r in log.records if r.captured]
+    return {"wall_s": wall, "robot_s": context.get_time(), "log": log,
+            "reconstruction": merge(touches)}
+
+
+def run_inspection(scenario_path: str | None = None, structure: str | None = None,
+                   method: str = "active", seed: int | None = None,
+                   out_dir: str | Path = "runs/inspect", serve_meshcat: bool = False,
+                   vision_weights=DEFAULT_VISION_WEIGHTS, tactile_weights=DEFAULT_TACTILE_WEIGHTS,
+                   limit_s: float = 3600.0) -> dict:
+    if method not in METHODS:
+        raise ValueError(f"method: must be one of {METHODS}, got {method!r}")
+    scenario = load_scenario(scenario_path)
+    if structure is not None:
+        resolve_spec(structure)
+        scenario.structure.spec = structure
+    if seed is not None:
+        scenario.random_seed = seed
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    status_path = out / "status.json"
+    status_path.write_text(json.dumps({"state": "running", "method": method}))
+    started = time.perf_counter()
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    if serve_meshcat:
+        print(f"Meshcat: {meshcat.web_url()}")
+    info = station_info(scenario)
+    gt = info.structure.load_ground_truth()
+    result: dict = {"structure": info.structure.name, "seed": scenario.random_seed,
+                    "noise": _noise(scenario), "detection": {}, "edges": {},
+                    "reconstruction": {}, "touches": {}}
+    clouds: dict[str, np.ndarray] = {}
+    pictures: dict[str, np.ndarray] = {}
+    stage = "active inspection"
+    try:
+        # The vision baselines come from the active run's capture; alone they still need one.
+        active = run_active(scenario, out, meshcat, vision_weights, tactile_weights, limit_s) \
+            if method in ("active", "all", "vision", "aligned-vision") else None
+        if active is not None:
+            stage = "vision baselines"
+            mask = active["segmentation"].mask
+            labels = camera_labels(info, mask.shape)
+            K, X_WC = info.camera_K, info.X_WC_believed
+            clouds["vision"] = vision_points(mask, active["depth"], K, X_WC)
+            clouds["aligned_vision"] = aligned_vision_points(mask, active["depth"], K, X_WC)
+            result["detection"]["vision"] = {
+                "pix_acc": round(pixel_metrics.pixel_accuracy(mask, labels.real, labels.part), 4),
+                "iou": round(pixel_metrics.iou(mask, labels.real), 4)}
+            for name in ("vision", "aligned_vision"):
+                result["reconstruction"][name] = {
+                    **M.reconstruction_scores(clouds[name], gt, info.X_WS), "robot_time_s": 0.0}
+            pictures["colour image, ground truth (green real, red fake)"] = _gt_picture(
+                active["rgb"], info)
+            pictures["vision mask"] = _mask_picture(active["rgb"], mask)
+        if method in ("active", "all") and active is not None:
+            stage = "active metrics"
+            plan, report, log = active["plan"], active["report"], active["log"]
+            refined = report.refined_mask if report.refined_mask is not None else mask
+            result["detection"]["vision_tactile"] = {
+                "pix_acc": round(pixel_metrics.pixel_accuracy(refined, labels.real, labels.part),
+                                 4), "iou": round(pixel_metrics.iou(refined, labels.real), 4)}
+            if report.refined_mask_paper is not None:
+                result["detection"]["vision_tactile_paper_rule"] = {
+                    "pix_acc": round(pixel_metrics.pixel_accuracy(
+                        report.refined_mask_paper, labels.real, labels.part), 4),
+                    "iou": round(pixel_metrics.iou(report.refined_mask_paper, labels.real), 4)}
+            edge_labels = M.label_edges(plan.edges, gt, info.X_WS)
+            result["edges"] = M.edge_counts(edge_labels, report.rejected)
+            result["edges_paper_rule"] = M.edge_counts(edge_labels, report.rejected_paper)
+            active_points = np.concatenate([report.reconstruction.outline_W,
+                                            report.reconstruction.centreline_W])
+            clouds["active_tactile"] = active_points
+            touches = [r for r in log.records if r.t_end_s > r.t_start_s]
+            robot_s = (max(r.t_end_s for r in touches) - min(r.t_start_s for r in touches)
+                       if touches else 0.0)
+            result["reconstruction"]["active_tactile"] = {
+                **M.reconstruction_scores(report.reconstruction.outline_W, gt, info.X_WS),
+                "coverage": round(M.coverage(M.to_structure_frame(active_points, info.X_WS),
+                                             gt), 4), "robot_time_s": round(robot_s, 3)}
+            result["touches"]["active"] = sum(1 for r in log.records if r.captured)
+            result["timing"] = {"active": timing_summary(log.records, active["robot_s"],
+                                                         active["wall_s"])}
+            pictures["contact plan"] = plan_overlay(active["rgb"], mask, plan, K, X_WC)
+            pictures["edges: kept green, rejected red (ground-truth label)"] = edges_picture(
+                active["rgb"], plan, report.rejected, edge_labels)
+            cv2.imwrite(str(out / "contact_plan.png"), pictures["contact plan"])
+        if method in ("passive", "all"):
+            stage = "passive scan"
+            passive = run_passive(scenario, out, tactile_weights, limit_s)
+            recon = passive["reconstruction"]
+            clouds["passive_tactile"] = np.concatenate([recon.outline_W, recon.centreline_W])
+            touches = [r for r in passive["log"].records if r.t_end_s > r.t_start_s]
+            robot_s = (max(r.t_end_s for r in touches) - min(r.t_start_s for r in touches)
+                       if touches else 0.0)
+            result["reconstruction"]["passive_tactile"] = {
+                **M.reconstruction_scores(recon.outline_W, gt, info.X_WS),
+                "coverage": round(M.coverage(M.to_structure_frame(clouds["passive_tactile"],
+                                                                  info.X_WS), gt), 4),
+                "robot_time_s": round(robot_s, 3)}
+            result["touches"]["passive"] = sum(1 for r in passive["log"].records if r.captured)
+            result.setdefault("timing", {})["passive"] = timing_summary(
+                passive["log"].records, passive["robot_s"], passive["wall_s"])
+        if method in ("vision", "aligned-vision"):
+            keep = "vision" if method == "vision" else "aligned_vision"
+            result["reconstruction"] = {keep: result["reconstruction"][keep]}
+        stage = "report"
+        pictures["top view: reconstruction against ground truth"] = top_view(gt, info.X_WS, clouds)
+        result["wall_s"] = round(time.perf_counter() - started, 2)
+        (out / "metrics.json").write_text(json.dumps(result, indent=1))
+        write_report(out / "report.html", result, pictures)
+        (out / "meshcat.html").write_text(meshcat.StaticHtml())
+        status_path.write_text(json.dumps({"state": "finished", "method": method,
+                                           "wall_s": result["wall_s"]}))
+    except Exception as e:
+        status_path.write_text(json.dumps({
+            "state": "failed", "method": method, "stopped_in": stage, "error": repr(e),
+            "traceback": traceback.format_exc(),
+            "touches_on_disk": len(list((out / "touches").glob("touch_*.npz")))
+            if (out / "touches").exists() else 0}, indent=1))
+        (out / "metrics_partial.json").write_text(json.dumps(result, indent=1, default=str))
+        raise
+    return result
+
+
+def _gt_picture(rgb: np.ndarray, info) -> np.ndarray:
+    return ground_truth_overlay(rgb, info)
+
+
+def _mask_picture(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
+    image = cv2.cvtColor(np.ascontiguousarray(rgb[..., :3]), cv2.COLOR_RGB2BGR)
+    image[mask] = (255, 120, 0)
+    return image
+
+
+def format_metrics(result: dict) -> str:
+    lines = [f"structure {result['structure']}, seed {result['seed']}"]
+    for modality, d in result.get("detection", {}).items():
+        lines.append(f"  detection {modality:26s} pixAcc {d['pix_acc']:.3f}  IoU {d['iou']:.3f}")
+    e = result.get("edges")
+    if e:
+        lines.append(f"  edges: real kept {e['real_kept']}/{e['real_total']}, fake rejected "
+                     f"{e['fake_rejected']}/{e['fake_total']}, spurious rejected "
+                     f"{e['spurious_rejected']}/{e['spurious_total']}")
+    lines.append("  reconstruction     mean mm   SD mm  max mm  coverage  robot s")
+    for method, r in result.get("reconstruction", {}).items():
+        if r.get("mean_mm") is None:
+            lines.append(f"  {method:16s}  (nothing reconstructed)")
+            continue
+        lines.append(f"  {method:16s}  {r['mean_mm']:7.3f}  {r['sd_mm']:6.3f}  {r['max_mm']:6.3f}"
+                     f"  {r['coverage']:8.3f}  {r['robot_time_s']:7.1f}")
+    lines.append(f"  touches {result.get('touches')}, wall {result.get('wall_s')} s")
+    return "\n".join(lines)

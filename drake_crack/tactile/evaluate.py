@@ -1,0 +1,62 @@
+"""``drake-crack eval tactile``: the tactile segmenter on the held-out structures of the tactile
+data set (``test/``, split by structure): IoU of the crack class and true-positive rate (the share
+of crack pixels found), pooled over the images — the paper's Table I."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+from tqdm import tqdm
+
+from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
+from drake_crack.vision import metrics
+from drake_crack.vision.data import find_pairs
+from drake_crack.vision.evaluate import overlay
+
+
+def true_positive_rate(pred: np.ndarray, truth: np.ndarray) -> float:
+    """TP / (TP + FN): the share of true crack pixels predicted crack (1.0 without any)."""
+    pred, truth = np.asarray(pred, bool), np.asarray(truth, bool)
+    return 1.0 if not truth.any() else float((pred & truth).sum() / truth.sum())
+
+
+def evaluate_tactile(weights: str | Path = DEFAULT_TACTILE_WEIGHTS,
+                     data_dir: str | Path = "data/tactile",
+                     out_dir: str | Path | None = "runs/eval_tactile",
+                     overlays: int = 12) -> dict:
+    segmentation = TactileSegmentation(weights)
+    test = Path(data_dir) / "test"
+    pairs = find_pairs(test / "images", test / "masks")
+    out = Path(out_dir) if out_dir is not None else None
+    if out is not None:
+        out.mkdir(parents=True, exist_ok=True)
+    preds, truths, per_image = [], [], []
+    for k, (stem, image_path, mask_path) in enumerate(tqdm(pairs, desc="eval tactile",
+                                                            unit="img")):
+        rgb = cv2.cvtColor(cv2.imread(str(image_path)), cv2.COLOR_BGR2RGB)
+        truth = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE) > 0
+        pred = segmentation.segment(rgb)
+        preds.append(pred.ravel())
+        truths.append(truth.ravel())
+        per_image.append({"stem": stem, "iou": metrics.iou(pred, truth),
+                          "tp_rate": true_positive_rate(pred, truth),
+                          "crack_fraction_true": float(truth.mean()),
+                          "crack_fraction_pred": float(pred.mean())})
+        if out is not None and k < overlays:
+            cv2.imwrite(str(out / f"{stem}.png"), overlay(rgb, pred, truth, np.zeros_like(truth)))
+    pred, truth = np.concatenate(preds), np.concatenate(truths)
+    result = {"weights": str(weights), "test_images": len(pairs),
+              "iou": metrics.iou(pred, truth), "tp_rate": true_positive_rate(pred, truth),
+              "pix_acc": metrics.pixel_accuracy(pred, truth), "per_image": per_image}
+    if out is not None:
+        (out / "eval_tactile.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def format_table(result: dict) -> str:
+    return (f"tactile segmentation on {result['test_images']} held-out images: "
+            f"IoU {result['iou']:.3f}, TP {100 * result['tp_rate']:.2f} %, "
+            f"pixAcc {result['pix_acc']:.3f}  (paper, ResNet-101 @256: IoU 0.97, TP 98.87 %)")

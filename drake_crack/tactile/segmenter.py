@@ -1,0 +1,80 @@
+"""The TactileCrackSegmenter system: crack masks of the captured GelSight frames.
+
+Input ``touch_log`` (TouchLog). Every ``period_s`` an unrestricted update segments the captured
+touches it has not seen yet (each exactly once) and keeps the results in abstract state; output
+``tactile_results`` (TactileResults). ``segment`` runs the network on one image without a Diagram.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+from pydrake.common.value import AbstractValue
+from pydrake.systems.framework import LeafSystem
+
+from drake_crack.motion.touch_log import TouchLog
+from drake_crack.paths import MODELS_DIR
+from drake_crack.vision.model import load_weights, predict_probability, resolve_precision
+
+DEFAULT_TACTILE_WEIGHTS = MODELS_DIR / "weights" / "tactile_default.safetensors"
+
+
+@dataclass(frozen=True)
+class TactileResult:
+    index: int                       # the touch record's index
+    mask: np.ndarray                 # (H, W) bool
+    crack_fraction: float            # share of the image predicted crack
+
+
+@dataclass(frozen=True)
+class TactileResults:
+    results: tuple[TactileResult, ...] = ()
+
+    def by_index(self) -> dict[int, TactileResult]:
+        return {r.index: r for r in self.results}
+
+    def __deepcopy__(self, memo) -> "TactileResults":
+        return TactileResults(self.results)      # immutable: share the masks
+
+
+class TactileSegmentation:
+    """The network and its settings, usable without a Diagram."""
+
+    def __init__(self, weights_path: str | Path = DEFAULT_TACTILE_WEIGHTS,
+                 model: torch.nn.Module | None = None, input_scale: float = 1.0,
+                 threshold: float = 0.5, precision: str = "auto"):
+        if model is None:
+            model, config, _ = load_weights(weights_path, "tactile")
+            input_scale = config.input_scale
+        self.model, self.input_scale, self.threshold = model, input_scale, threshold
+        self.autocast = resolve_precision(precision)
+
+    def segment(self, image: np.ndarray) -> np.ndarray:
+        probability = predict_probability(self.model, image, self.autocast, self.input_scale)
+        return probability > self.threshold
+
+
+class TactileCrackSegmenter(LeafSystem):
+    def __init__(self, segmentation: TactileSegmentation, period_s: float):
+        super().__init__()
+        self._segmentation = segmentation
+        self._log = self.DeclareAbstractInputPort("touch_log", AbstractValue.Make(TouchLog()))
+        self._state = self.DeclareAbstractState(AbstractValue.Make(TactileResults()))
+        self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
+        self.DeclareStateOutputPort("tactile_results", self._state)
+
+    def _update(self, context, state) -> None:
+        done: TactileResults = context.get_abstract_state(self._state).get_value()
+        seen = {r.index for r in done.results}
+        new = []
+        for record in self._log.Eval(context).records:
+            if record.captured and record.index not in seen:
+                mask = self._segmentation.segment(record.image)
+                mask.setflags(write=False)
+                new.append(TactileResult(record.index, mask, float(mask.mean())))
+        if new:
+            state.get_mutable_abstract_state(self._state).set_value(
+                TactileResults(done.results + tuple(new)))
