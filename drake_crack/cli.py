@@ -117,6 +117,21 @@ def _inspect(args) -> int:
     return 0
 
 
+def _bench(args) -> int:
+    from drake_crack.evaluation.bench import markdown_tables, run_bench
+    from drake_crack.tactile.evaluate import evaluate_tactile
+
+    tactile = None
+    if Path(args.tactile_data, "test").exists():
+        tactile = {k: v for k, v in evaluate_tactile(data_dir=args.tactile_data,
+                                                     out_dir=None).items() if k != "per_image"}
+    result = run_bench(tuple(args.structures), tuple(args.seeds), tuple(args.passive),
+                       args.out, tactile)
+    print(markdown_tables(result))
+    print(f"bench.json in {Path(args.out).resolve()}")
+    return 0
+
+
 def _plan(args) -> int:
     from drake_crack.planning.preview import run_plan_preview
     from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
@@ -200,6 +215,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", default="runs/inspect")
     p.add_argument("--meshcat", action="store_true", help="serve Meshcat on localhost")
     p.set_defaults(func=_inspect)
+
+    p = sub.add_parser("bench", help="inspect default structures × seeds; Tables I–III")
+    p.add_argument("--structures", nargs="+", default=[f"s{i:02d}" for i in range(1, 11)])
+    p.add_argument("--seeds", nargs="+", type=int, default=[0, 1, 2])
+    p.add_argument("--passive", nargs="*", default=["s06"],
+                   help="structures that also get the passive scan (at the first seed)")
+    p.add_argument("--tactile-data", default="data/tactile")
+    p.add_argument("--out", default="runs/bench")
+    p.set_defaults(func=_bench)
 
     p = sub.add_parser("plan", help="capture, segment and plan the contacts; draw the plan")
     p.add_argument("--scenario", default=None)

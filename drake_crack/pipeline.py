@@ -40,11 +40,15 @@ class PlanTargets(LeafSystem):
                                                    AbstractValue.Make(ContactPlan()))
         self.DeclareAbstractOutputPort("targets", lambda: AbstractValue.Make(TouchTargets()),
                                        self._calc)
+        self._memo: tuple = (None, TouchTargets())
 
     def _calc(self, context, output) -> None:
         plan = self._plan.Eval(context)
-        output.set_value(TouchTargets.from_plan(plan) if np.isfinite(plan.capture_time_s)
-                         else TouchTargets())
+        # The planner republishes the same plan object every poll: convert each plan once.
+        if self._memo[0] is not plan:
+            self._memo = (plan, TouchTargets.from_plan(plan) if np.isfinite(plan.capture_time_s)
+                          else TouchTargets())
+        output.set_value(self._memo[1])
 
 
 def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
@@ -72,13 +76,16 @@ def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
     tactile = builder.AddNamedSystem("tactile_crack_segmenter", TactileCrackSegmenter(
         TactileSegmentation(tactile_weights), control_period_s(scenario)))
     builder.Connect(sequencer.GetOutputPort("touch_log"), tactile.get_input_port())
-    reconstructor = builder.AddNamedSystem("tactile_reconstructor", TactileReconstructor())
+    reconstructor = builder.AddNamedSystem("tactile_reconstructor",
+                                           TactileReconstructor(camera.K()))
     builder.Connect(planner.GetOutputPort("contact_plan"),
                     reconstructor.GetInputPort("contact_plan"))
     builder.Connect(sequencer.GetOutputPort("touch_log"), reconstructor.GetInputPort("touch_log"))
     builder.Connect(tactile.get_output_port(), reconstructor.GetInputPort("tactile_results"))
     builder.Connect(station.GetOutputPort("gelsight.X_EC_believed"),
                     reconstructor.GetInputPort("X_EC"))
+    builder.Connect(station.GetOutputPort("camera.X_WC_believed"),
+                    reconstructor.GetInputPort("X_WC"))
     builder.Connect(segmenter.GetOutputPort("segmentation"),
                     reconstructor.GetInputPort("segmentation"))
     builder.ExportOutput(segmenter.GetOutputPort("segmentation"), "segmentation")

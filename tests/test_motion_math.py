@@ -5,7 +5,7 @@ from pydrake.math import RigidTransform, RotationMatrix
 from drake_crack.motion.contact_detector import (ARMED, FORCE_CAP, FORCE_THRESHOLD, GEL_CONTACT,
                                                  GUARDING, LATCHED, PRESS, TARING, TIMEOUT,
                                                  TRAVEL_LIMIT, DetectorCommand, DetectorLogic,
-                                                 DetectorParams)
+                                                 ContactDetectorConfig)
 from drake_crack.motion.ik import UNREACHABLE, ik_branches, singularity_margin, solve_ik
 from drake_crack.motion.trajectory import JointLimits, JointMove
 from drake_crack.station.ur5 import X_0E
@@ -66,7 +66,7 @@ def _press(params, forces, travel_per_tick=0.0, gel=None, dt=0.008):
 
 
 def test_detector_tares_then_latches_on_the_filtered_press_force():
-    params = DetectorParams(threshold_N=5.0, tare_samples=5, filter_samples=3)
+    params = ContactDetectorConfig(threshold_N=5.0, tare_samples=5, filter_samples=3)
     bias = 7.0                                   # a constant offset the tare removes
     forces = [bias] * 5 + [bias + 0.8 * k for k in range(20)]
     statuses = _press(params, forces)
@@ -77,22 +77,22 @@ def test_detector_tares_then_latches_on_the_filtered_press_force():
 
 
 def test_detector_stops_on_force_cap_travel_limit_timeout_and_gel():
-    cap = _press(DetectorParams(force_cap_N=25.0), [0.0] * 5 + [0.0, 30.0])
+    cap = _press(ContactDetectorConfig(force_cap_N=25.0), [0.0] * 5 + [0.0, 30.0])
     assert cap[-1].reason == FORCE_CAP
-    travel = _press(DetectorParams(travel_limit_m=0.01), [0.0] * 40, travel_per_tick=0.001)
+    travel = _press(ContactDetectorConfig(travel_limit_m=0.01), [0.0] * 40, travel_per_tick=0.001)
     assert next(s for s in travel if s.mode == LATCHED).reason == TRAVEL_LIMIT
-    timeout = _press(DetectorParams(timeout_s=0.1), [0.0] * 40)
+    timeout = _press(ContactDetectorConfig(timeout_s=0.1), [0.0] * 40)
     assert next(s for s in timeout if s.mode == LATCHED).reason == TIMEOUT
-    gel = _press(DetectorParams(use_gel_signal=True), [0.0] * 12,
+    gel = _press(ContactDetectorConfig(use_gel_signal=True), [0.0] * 12,
                  gel=[0.0] * 8 + [0.5] * 4)
     assert next(s for s in gel if s.mode == LATCHED).reason == GEL_CONTACT
-    ignored = _press(DetectorParams(use_gel_signal=False, timeout_s=1.0), [0.0] * 12,
+    ignored = _press(ContactDetectorConfig(use_gel_signal=False, timeout_s=1.0), [0.0] * 12,
                      gel=[0.0] * 8 + [0.5] * 4)
     assert all(s.mode != LATCHED for s in ignored)
 
 
 def test_guard_phase_trips_only_on_the_force_cap():
-    logic = DetectorLogic(DetectorParams(threshold_N=5.0, force_cap_N=25.0))
+    logic = DetectorLogic(ContactDetectorConfig(threshold_N=5.0, force_cap_N=25.0))
     guard = DetectorCommand(press_id=1, n_W=(0.0, 0.0, -1.0))
     for k in range(5):
         logic.step(guard, 0.008 * k, np.zeros(3), np.zeros(3))

@@ -212,3 +212,28 @@ def test_rgbd_noise_system_is_repeatable_at_a_time_and_changes_between_captures(
     assert 1.0 < first[..., :3].astype(float).std() < 3.0
     context.SetTime(0.5)
     assert not np.array_equal(first, system.GetOutputPort("rgb_image").Eval(context).data)
+
+
+def test_gel_stiffness_calibration_matches_the_simulated_gel():
+    """The reconstruction's gel stiffness is what a flat press on the simulated gel gives."""
+    from pydrake.geometry import HydroelasticContactRepresentation
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from drake_crack.tactile.probe import KinematicProbe
+
+    probe = KinematicProbe(load_scenario())
+    flat = probe.info.X_WS @ RigidTransform(RotationMatrix.MakeXRotation(np.pi),
+                                            [-0.045, -0.04, 0.0])
+    forces = []
+    for depth in (0.0002, 0.0004):
+        probe.place(flat @ RigidTransform([0.0, 0.0, depth]))
+        query = probe.diagram.GetOutputPort("query_object").Eval(probe.context)
+        surfaces, _ = query.ComputeContactSurfacesWithFallback(
+            HydroelasticContactRepresentation.kPolygon)
+        force = 0.0
+        for surface in surfaces:
+            mesh, pressure = surface.poly_mesh_W(), surface.poly_e_MN()
+            force += sum(pressure.EvaluateCartesian(i, mesh.element_centroid(i)) * mesh.area(i)
+                         for i in range(mesh.num_elements()))
+        forces.append(force / depth)
+    assert np.mean(forces) == pytest.approx(gelsight.GELSIGHT.gel_stiffness_N_per_m, rel=0.1)

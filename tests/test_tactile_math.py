@@ -72,3 +72,62 @@ def test_flat_press_gives_a_flat_image_and_a_gap_shows_edges():
     image = renderer.render(gap).astype(float)
     difference = np.abs(image - untouched).max(axis=2)
     assert difference[:, 280:300].max() > 30 and difference[:, 100:200].max() <= 2.0
+
+
+def test_press_depth_correction_puts_the_reconstruction_on_the_pressed_surface():
+    from drake_crack.tactile.reconstruction import press_depth_m
+
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    force = 6.0
+    depth = press_depth_m(force)
+    assert depth == pytest.approx(force / GELSIGHT.gel_stiffness_N_per_m)
+    paper = reconstruct_touch(_gap_mask(0.002, 0.001, 0.0), X_WE, GELSIGHT.X_GC)
+    ours = reconstruct_touch(_gap_mask(0.002, 0.001, 0.0), X_WE, GELSIGHT.X_GC,
+                             press_force_N=force)
+    # The webcam looks down (flange z = −world z): the pressed surface is ``depth`` higher.
+    gel_z = (X_WE @ GELSIGHT.X_GC).translation()[2] - GELSIGHT.Z_c_m
+    assert np.median(paper.centreline_W[:, 2]) == pytest.approx(gel_z, abs=1e-9)
+    assert np.median(ours.centreline_W[:, 2]) == pytest.approx(gel_z + depth, abs=1e-9)
+    assert press_depth_m(-3.0) == 0.0
+
+
+def test_refined_mask_drops_only_the_rejected_edges_pixels():
+    from drake_crack.tactile.rejection import refine_mask
+
+    class Plan:
+        edge_pixels = {0: np.array([[10, c] for c in range(5, 40)]),
+                       1: np.array([[30, c] for c in range(5, 40)])}
+
+    mask = np.zeros((50, 50), bool)
+    mask[8:13, 3:42] = True
+    mask[28:33, 3:42] = True
+    refined = refine_mask(mask, Plan(), {1})
+    assert refined[8:13].sum() == mask[8:13].sum() and refined[28:33].sum() == 0
+    assert (refine_mask(mask, Plan(), set()) == mask).all()
+
+
+def test_touch_alignment_recovers_the_hand_eye_shift_and_repaints_the_footprint():
+    from drake_crack.tactile.refinement import Footprint, alignment_shift, refine_with_touch
+
+    K = np.array([[920.0, 0, 639.5], [0, 920.0, 359.5], [0, 0, 1]])
+    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.33])
+    visual = np.zeros((720, 1280), bool)
+    visual[358:362, 500:800] = True                        # an L: along the rows ...
+    visual[360:600, 798:802] = True                        # ... and down the columns
+    shift_true = np.array([3.0, -4.0])                     # what the believed pose is off by
+    # The felt crack projects to the visual one less the shift (the calibration error).
+    u = np.concatenate([np.linspace(520, 790, 150), np.full(150, 800.0)]) - shift_true[0]
+    v = np.concatenate([np.full(150, 360.0), np.linspace(370, 590, 150)]) - shift_true[1]
+    shift = alignment_shift(np.column_stack([u, v]), visual)
+    np.testing.assert_allclose(shift, shift_true, atol=1.0)
+    # Back to the world (the table, 0.33 m below the camera) to paint with.
+    felt = np.column_stack([0.45 + (u - 639.5) / 920 * 0.33, -(v - 359.5) / 920 * 0.33,
+                            np.zeros_like(u)])
+    corners = np.array([[0.43, 0.006, 0.0], [0.46, 0.006, 0.0], [0.46, -0.006, 0.0],
+                        [0.43, -0.006, 0.0]])
+    touched = felt[:150][(felt[:150, 0] > 0.43) & (felt[:150, 0] < 0.46)]
+    refined, _ = refine_with_touch(visual, visual, [Footprint(corners, touched, touched)], K,
+                                   X_WC)
+    assert refined[358:362, 780:800].all() and refined[400:590, 798:802].all()  # untouched
+    assert refined[350:370, 540:620].sum() < visual[350:370, 540:620].sum()     # repainted
+    assert refined[350:370, 540:620].any()

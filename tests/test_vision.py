@@ -160,3 +160,12 @@ out_dir: {tmp_path / 'run'}
     done = subprocess.run(command + ["--steps", "3"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0 and "resuming" in done.stdout and "at step 2" in done.stdout
     assert len((tmp_path / "run" / "log.jsonl").read_text().splitlines()) == 3
+
+
+def test_learning_rate_is_a_plain_float_in_both_phases():
+    # A numpy scalar in the optimiser's state makes checkpoints fail weights_only loading.
+    from drake_crack.vision.train import TrainConfig, _learning_rate
+
+    config = TrainConfig(steps=100, warmup_steps=10)
+    assert type(_learning_rate(config, 3)) is float and type(_learning_rate(config, 60)) is float
+    assert _learning_rate(config, 99) < _learning_rate(config, 20) <= config.learning_rate

@@ -37,6 +37,7 @@ from drake_crack.station.snapshot import ground_truth_overlay
 from drake_crack.station.structure_spec import resolve_spec
 from drake_crack.station.station import station_info
 from drake_crack.tactile.reconstruction import merge, reconstruct_touch
+from drake_crack.tactile.rejection import RejectionParams
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
 from drake_crack.vision import metrics as pixel_metrics
 from drake_crack.vision.labels import camera_labels
@@ -108,8 +109,14 @@ def run_passive(scenario: Scenario, out: Path, tactile_weights, limit_s: float) 
                                 "passive touches")
     log = diagram.GetOutputPort("touch_log").Eval(context)
     segmentation = TactileSegmentation(tactile_weights)
-    touches = [reconstruct_touch(segmentation.segment(r.image), RigidTransform(r.X_WE),
-                                 info.X_EC_believed) for r in log.records if r.captured]
+    threshold = RejectionParams().min_area_fraction
+    touches = []
+    for record in (r for r in log.records if r.captured):
+        mask = segmentation.segment(record.image)
+        if mask.mean() >= threshold:           # a touch that felt no crack adds nothing
+            touches.append(reconstruct_touch(mask, RigidTransform(record.X_WE),
+                                             info.X_EC_believed,
+                                             press_force_N=record.press_force_N))
     return {"wall_s": wall, "robot_s": context.get_time(), "log": log,
             "reconstruction": merge(touches)}
 

@@ -18,7 +18,7 @@ from pydrake.math import RigidTransform
 from pydrake.systems.framework import Diagram, DiagramBuilder, LeafSystem
 from pydrake.systems.primitives import ConstantValueSource
 
-from drake_crack.motion.contact_detector import DetectorParams, ForceContactDetector
+from drake_crack.motion.contact_detector import ForceContactDetector
 from drake_crack.motion.sequencer import SequencerParams, TouchSequencer, TouchTargets
 from drake_crack.motion.touch_log import TouchWriter
 from drake_crack.motion.trajectory import JointLimits
@@ -47,15 +47,6 @@ def joint_limits(scenario: Scenario) -> JointLimits:
     m = scenario.motion
     return JointLimits(tuple(m.max_velocity_rad_s), tuple(m.max_acceleration_rad_s2),
                        tuple(m.max_jerk_rad_s3))
-
-
-def detector_params(scenario: Scenario) -> DetectorParams:
-    d = scenario.contact_detector
-    return DetectorParams(threshold_N=d.threshold_N, force_cap_N=d.force_cap_N,
-                          travel_limit_m=d.travel_limit_m, timeout_s=d.timeout_s,
-                          tare_samples=d.tare_samples, filter_samples=d.filter_samples,
-                          use_gel_signal=d.use_gel_signal,
-                          gel_contact_fraction=d.gel_contact_fraction)
 
 
 def sequencer_params(scenario: Scenario) -> SequencerParams:
@@ -88,7 +79,7 @@ def AddTouchController(builder: DiagramBuilder, station: Diagram, scenario: Scen
     source = builder.AddNamedSystem("trajectory_source", TrajectorySource(
         q_home, X_WB, GELSIGHT.X_GF, joint_limits(scenario), period))
     detector = builder.AddNamedSystem("force_contact_detector",
-                                      ForceContactDetector(detector_params(scenario), period))
+                                      ForceContactDetector(scenario.contact_detector, period))
     gel = builder.AddNamedSystem("gelsight.contact_fraction", GelContactFraction())
     builder.Connect(sequencer.GetOutputPort("motion_request"), source.GetInputPort("request"))
     builder.Connect(source.GetOutputPort("position_command"),

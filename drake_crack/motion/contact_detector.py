@@ -29,23 +29,13 @@ from pydrake.common.value import AbstractValue
 from pydrake.math import RigidTransform
 from pydrake.systems.framework import LeafSystem
 
+from drake_crack.scenario import ContactDetectorConfig
+
 IDLE, TARING, GUARDING, ARMED, LATCHED = "idle", "taring", "guarding", "armed", "latched"
 GUARD, PRESS = "guard", "press"
 FORCE_THRESHOLD, GEL_CONTACT = "force_threshold", "gel_contact"
 FORCE_CAP, TRAVEL_LIMIT, TIMEOUT = "force_cap", "travel_limit", "timeout"
 SUCCESS_REASONS = (FORCE_THRESHOLD, GEL_CONTACT)
-
-
-@dataclass(frozen=True)
-class DetectorParams:
-    threshold_N: float = 5.0
-    force_cap_N: float = 25.0
-    travel_limit_m: float = 0.015
-    timeout_s: float = 15.0
-    tare_samples: int = 5
-    filter_samples: int = 3
-    use_gel_signal: bool = False
-    gel_contact_fraction: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -66,11 +56,12 @@ class DetectorStatus:
     press_force_N: float = 0.0        # filtered, at the latest tick (or at the latch)
     travel_m: float = 0.0
     time_s: float = 0.0               # of the latch, or of the latest tick
+    tare_W: tuple[float, float, float] = (0.0, 0.0, 0.0)   # the force tared away (N, world)
 
 
 @dataclass
 class DetectorLogic:
-    params: DetectorParams = field(default_factory=DetectorParams)
+    params: ContactDetectorConfig = field(default_factory=ContactDetectorConfig)
 
     def __post_init__(self):
         self.status = DetectorStatus()
@@ -112,7 +103,8 @@ class DetectorLogic:
             self._tare.append(force_W)
             if len(self._tare) >= p.tare_samples:
                 self._tare_force = np.mean(self._tare, axis=0)
-                self.status = DetectorStatus(press_id=s.press_id, mode=GUARDING, time_s=time_s)
+                self.status = DetectorStatus(press_id=s.press_id, mode=GUARDING, time_s=time_s,
+                                             tare_W=tuple(self._tare_force))
             return self.status
         if s.mode == LATCHED:
             return s
@@ -144,7 +136,7 @@ class DetectorLogic:
             reason = TIMEOUT
         self.status = DetectorStatus(press_id=s.press_id, mode=LATCHED if reason else ARMED,
                                      reason=reason, press_force_N=filtered, travel_m=travel,
-                                     time_s=time_s)
+                                     time_s=time_s, tare_W=tuple(self._tare_force))
         return self.status
 
 
@@ -154,7 +146,7 @@ class ForceContactDetector(LeafSystem):
     evaluated only while armed with the gel signal on, because it renders the gel).
     Output ``status`` (DetectorStatus), from state, updated every ``period_s``."""
 
-    def __init__(self, params: DetectorParams, period_s: float):
+    def __init__(self, params: ContactDetectorConfig, period_s: float):
         super().__init__()
         self._params = params
         self._command = self.DeclareAbstractInputPort("command",

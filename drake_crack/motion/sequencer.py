@@ -223,7 +223,11 @@ class TouchSequencer(LeafSystem):
         q = self._q(context)
         index = len(s.log.records)
         image = height = None
+        wrench = np.array(self._wrench.Eval(context))
+        press_force = 0.0
         if capture:
+            tare = np.asarray(self._detector.Eval(context).tare_W)
+            press_force = -float((wrench[3:] - tare) @ s.X_WF.rotation().matrix()[:, 2])
             image = np.array(self._image.Eval(context), dtype=np.uint8, copy=True)
             image.setflags(write=False)
             if self._height.HasValue(context):
@@ -236,7 +240,7 @@ class TouchSequencer(LeafSystem):
             wall_s=time.perf_counter() - s.touch_wall_start if s.touch_wall_start else 0.0,
             q=q, X_WE=self._measured_X_WE(q, index).GetAsMatrix4(),
             X_WF_target=(s.X_WF if s.X_WF is not None else target.X_WF).GetAsMatrix4(),
-            wrench_W=np.array(self._wrench.Eval(context)), image=image, height_map=height)
+            wrench_W=wrench, image=image, height_map=height, press_force_N=press_force)
         self._writer.write(record)
         return replace(s, log=s.log.appended(record))
 

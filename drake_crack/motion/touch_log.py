@@ -31,6 +31,7 @@ class TouchRecord:
     X_WF_target: np.ndarray
     wrench_W: np.ndarray
     image: np.ndarray | None = None
+    press_force_N: float = 0.0      # along the pad normal at the capture, less the tare
     height_map: np.ndarray | None = None
 
     @property
@@ -49,7 +50,8 @@ class TouchRecord:
                 "wall_s": round(self.wall_s, 3), "captured": self.captured,
                 "q": np.round(self.q, 6).tolist(), "X_WE": np.round(self.X_WE, 7).tolist(),
                 "X_WF_target": np.round(self.X_WF_target, 7).tolist(),
-                "wrench_W": np.round(self.wrench_W, 4).tolist()}
+                "wrench_W": np.round(self.wrench_W, 4).tolist(),
+                "press_force_N": round(self.press_force_N, 3)}
 
 
 @dataclass(frozen=True)
@@ -116,6 +118,7 @@ def load_touches(run_dir: str | Path) -> list[TouchRecord]:
             t_end_s=meta["t_end_s"], wall_s=meta["wall_s"], q=data["q"], X_WE=data["X_WE"],
             X_WF_target=data["X_WF_target"], wrench_W=data["wrench_W"],
             image=data["image"] if "image" in data else None,
+            press_force_N=meta.get("press_force_N", 0.0),
             height_map=data["height_map"] if "height_map" in data else None))
     return records
 

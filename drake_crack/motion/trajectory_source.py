@@ -52,6 +52,9 @@ class _Running:
     q_start: tuple[float, ...] = ()
     status: MotionStatus = MotionStatus()
 
+    def __deepcopy__(self, memo) -> "_Running":
+        return self           # immutable (frozen, holding frozen requests)
+
 
 class TrajectorySource(LeafSystem):
     """Input ``request`` (JointGoal | LineRequest | Hold). Outputs ``position_command`` (6, rad)

@@ -75,6 +75,11 @@ class ContactPlan:
     message: str = ""
     capture_time_s: float = float("nan")     # of the capture it was planned from (the system's)
 
+    def __deepcopy__(self, memo) -> "ContactPlan":
+        # A published plan is never changed; Drake clones the planner's state on every poll, and
+        # copying the skeleton image each time would cost more than the planning itself.
+        return self
+
     def to_json(self) -> dict:
         """A JSON-ready summary (metres, world frame)."""
         return {

@@ -25,7 +25,7 @@ from drake_crack.vision.segmenter import VisualSegmentation
 
 class ContactPlanner(LeafSystem):
     def __init__(self, width: int, height: int, K: np.ndarray,
-                 params: PlanningParams = PlanningParams(), poll_period_s: float = 0.01):
+                 params: PlanningParams = PlanningParams(), poll_period_s: float = 0.05):
         super().__init__()
         self._K = np.asarray(K, float)
         self._params = params

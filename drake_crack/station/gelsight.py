@@ -76,6 +76,9 @@ class GelSightGeometry:
     # would double a slow press's force; silicone gel relaxes in milliseconds.
     gel_relaxation_time_s: float = 0.002
     probe_distance_m: float = 1.0
+    # Press force per metre of indentation for a flat press over the whole pad: the calibration
+    # a user makes by pressing a flat plate (a test checks it against the simulated gel).
+    gel_stiffness_N_per_m: float = 21500.0
 
     @property
     def pad_size_m(self) -> tuple[float, float]:

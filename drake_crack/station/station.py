@@ -54,6 +54,8 @@ from drake_crack.station.wrist_wrench import WristWrenchSensor
 TABLE_FRICTION = 0.6
 # VTK's default 256 px shadow map leaves blocky acne on the structure; 4096 gives crisp shadows.
 SHADOW_MAP_SIZE_PX = 4096
+# 30 frames per second are plenty for a replay and half the cost of Drake's default 64.
+MESHCAT_PERIOD_S = 1.0 / 30.0
 
 
 def X_WS(scenario: Scenario, thickness_m: float) -> RigidTransform:
@@ -246,8 +248,8 @@ def MakeInspectionStation(scenario: Scenario, meshcat: Meshcat | None = None) ->
     height = builder.AddNamedSystem("gelsight.height", gelsight.GelSightHeightMap())
     builder.Connect(probe.depth_image_32F_output_port(), height.get_input_port())
     builder.ExportOutput(height.get_output_port(), "gelsight.height_map")
-    tactile = builder.AddNamedSystem("gelsight.webcam",
-                                     GelSightImage(TactileRenderer(), scenario.random_seed))
+    tactile = builder.AddNamedSystem("gelsight.webcam", GelSightImage(
+        TactileRenderer(seed=scenario.random_seed), scenario.random_seed))
     builder.Connect(height.get_output_port(), tactile.get_input_port())
     builder.ExportOutput(tactile.get_output_port(), "gelsight.image")
     mount_calibration = builder.AddNamedSystem(
@@ -259,8 +261,8 @@ def MakeInspectionStation(scenario: Scenario, meshcat: Meshcat | None = None) ->
     builder.ExportOutput(plant.get_contact_results_output_port(), "contact_results")
 
     if meshcat is not None:
-        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat,
-                                       MeshcatVisualizerParams(role=Role.kIllustration))
+        MeshcatVisualizer.AddToBuilder(builder, scene_graph, meshcat, MeshcatVisualizerParams(
+            role=Role.kIllustration, publish_period=MESHCAT_PERIOD_S))
 
     diagram = builder.Build()
     diagram.set_name("station")

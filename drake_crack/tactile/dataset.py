@@ -5,7 +5,8 @@ Structures use seeds from 200 000 (disjoint from the defaults and from the visio
 carry painted fakes: under the pad those are flat, so they are true negatives here. Each structure
 is touched on a grid (the passive raster) at every rotation, at a random press depth; of those
 touches ``touches_per_structure`` are rendered, ``empty_share`` of them with no real crack in
-view. The split is by
+view, plus ``edge_touches`` with the view over the part's edge (labelled as no crack: the edge
+of a specimen is not a crack, and an inspector touching near one must not report it). The split is by
 structure, as in the paper (370 / 174 of 544): the first ``train_fraction`` of the structures go
 to ``train/``, the rest to ``test/``.
 
@@ -44,6 +45,9 @@ class TactileDatasetParams:
     press_depth_m: tuple[float, float] = (0.00015, 0.0006)
     touches_per_structure: int = 30
     empty_share: float = 0.15             # of the touches, those whose view holds no crack
+    # Touches over the part's edge, which the gel feels as a step on one side: not a crack.
+    edge_touches: int = 6
+    edge_offset_m: tuple[float, float] = (-0.004, 0.002)   # view centre from the edge, inward −
     grid_overlap: float = 0.0
     yaw_deg: tuple[float, ...] = (0.0, 60.0, 120.0)
 
@@ -102,6 +106,7 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
                                                          replace=False)] +
               [candidates[False][j] for j in rng.choice(len(candidates[False]), n_empty,
                                                           replace=False)])
+    chosen += _edge_touches(probe, spec, gaps, K, shape, rng, params, start=len(targets))
     for i, X_WF, depth, mask in chosen:
         probe.place(X_WF)
         image = renderer.render(probe.height_map(), np.random.default_rng([seed, i]))
@@ -112,6 +117,32 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
     done_marker.parent.mkdir(parents=True, exist_ok=True)
     done_marker.write_text(str(kept))
     return kept
+
+
+def _edge_touches(probe: KinematicProbe, spec, gaps: list[dict], K: np.ndarray,
+                  shape: tuple[int, int], rng: np.random.Generator,
+                  params: TactileDatasetParams, start: int) -> list:
+    """Touches whose view hangs over a random point of the part's edge."""
+    sx, sy = spec.size_m[0] / 2, spec.size_m[1] / 2
+    out = []
+    for k in range(params.edge_touches):
+        side = int(rng.integers(4))
+        along = rng.uniform(-0.8, 0.8)
+        inward = rng.uniform(*params.edge_offset_m)
+        # Side 0..3: +x, −x, +y, −y; the view centre sits ``inward`` inside (<0: outside) it.
+        x, y = [(sx - inward, along * sy), (-sx + inward, along * sy),
+                (along * sx, sy - inward), (along * sx, -sy + inward)][side]
+        depth = rng.uniform(*params.press_depth_m)
+        yaw = rng.uniform(0, np.pi)
+        X_WF = probe.info.X_WS @ RigidTransform(
+            RotationMatrix.MakeZRotation(yaw) @ RotationMatrix.MakeXRotation(np.pi), [x, y, 0.0]
+        ) @ RigidTransform([0.0, 0.0, depth])
+        X_WC = probe.place(X_WF)
+        if X_WC is None:
+            continue
+        mask = polygon_mask(gaps, X_WC.inverse() @ probe.info.X_WS, K, shape)
+        out.append((start + k, X_WF, depth, mask))
+    return out
 
 
 def make_tactile_dataset(out_dir: str | Path,

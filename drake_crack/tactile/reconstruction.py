@@ -1,8 +1,13 @@
 """World-frame crack reconstruction from tactile masks (paper Sec. III-B).
 
-Each crack pixel (u, v) of a touch's tactile mask is a point on the gel surface, modelled as the
-plane Z_c in front of the webcam: P_C = Z_c · K⁻¹ [u, v, 1]. It goes to the world through the
-touch's measured flange pose and the believed webcam mounting: P_W = X_WE · X_EC · P_C.
+Each crack pixel (u, v) of a touch's tactile mask is a point on the gel surface, modelled as a
+plane in front of the webcam: P_C = Z · K⁻¹ [u, v, 1]. The paper takes Z = Z_c, the undeformed
+gel; but a press pushes the gel in by δ, and the surface touched lies at Z_c − δ — with δ ≈ 0.3 mm
+at 5–8 N that is the largest error of the flat-gel model (in depth, and a 1.5 % magnification
+sideways). So δ is estimated from the press force at the capture and the gel's calibrated
+stiffness (``GelSightGeometry.gel_stiffness_N_per_m``), and Z = Z_c − δ. It goes to the world
+through the touch's measured flange pose and the believed webcam mounting:
+P_W = X_WE · X_EC · P_C.
 
 Per touch the mask gives its boundary (the crack outline) and its skeleton with the local width
 (twice the distance from the skeleton to the boundary, in gel-plane pixels of 14 mm / 640). All
@@ -32,6 +37,8 @@ class TouchReconstruction:
     outline_W: np.ndarray              # (N, 3) boundary points of the crack regions
     centreline_W: np.ndarray           # (M, 3) skeleton points
     width_m: np.ndarray                # (M,) local width at each skeleton point
+    region_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # crack pixels
+    corners_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # the view's
 
 
 @dataclass
@@ -42,24 +49,42 @@ class Reconstruction:
     touches: int = 0
 
 
-def pixels_to_webcam(pixels_rc: np.ndarray, geometry: GelSightGeometry = GELSIGHT) -> np.ndarray:
-    """(row, col) tactile pixels → points on the gel plane in the webcam frame (metres)."""
+def press_depth_m(press_force_N: float, geometry: GelSightGeometry = GELSIGHT) -> float:
+    """The gel's indentation for a press force, from its calibrated stiffness; never negative
+    and never more than the gel."""
+    return float(np.clip(press_force_N / geometry.gel_stiffness_N_per_m, 0.0,
+                         geometry.gel_thickness_m))
+
+
+def pixels_to_webcam(pixels_rc: np.ndarray, geometry: GelSightGeometry = GELSIGHT,
+                     depth_m: float = 0.0) -> np.ndarray:
+    """(row, col) tactile pixels → points on the pressed gel surface, ``depth_m`` nearer than
+    the undeformed gel plane, in the webcam frame (metres)."""
     K = webcam_K(geometry)
     uv1 = np.column_stack([pixels_rc[:, 1], pixels_rc[:, 0], np.ones(len(pixels_rc))])
-    return geometry.Z_c_m * (uv1 @ np.linalg.inv(K).T)
+    return (geometry.Z_c_m - depth_m) * (uv1 @ np.linalg.inv(K).T)
 
 
 def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
-                      geometry: GelSightGeometry = GELSIGHT) -> TouchReconstruction:
+                      geometry: GelSightGeometry = GELSIGHT,
+                      press_force_N: float = 0.0) -> TouchReconstruction:
+    """One touch; ``press_force_N`` = 0 is the paper's model (points on the undeformed gel)."""
     mask = np.asarray(mask, bool)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
     keep = np.zeros(count, bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= MIN_REGION_PX
     mask = keep[labels]
     X_WC = X_WE @ X_EC
+    depth = press_depth_m(press_force_N, geometry)
+    R, p = X_WC.rotation().matrix(), X_WC.translation()
+    to_world = lambda pc: pc @ R.T + p  # noqa: E731 - a two-line transform
+    h, w = mask.shape
+    corners = to_world(pixels_to_webcam(np.array([[-0.5, -0.5], [-0.5, w - 0.5],
+                                                  [h - 0.5, w - 0.5], [h - 0.5, -0.5]]),
+                                        geometry, depth))
     if not mask.any():
         empty = np.zeros((0, 3))
-        return TouchReconstruction(empty, empty, np.zeros(0))
+        return TouchReconstruction(empty, empty, np.zeros(0), empty, corners)
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
     boundary = np.concatenate([c[:, 0, ::-1] for c in contours]).astype(float)   # (row, col)
     # Contours run through the outermost crack pixels; the edge lies half a pixel further out,
@@ -67,15 +92,16 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
     distance = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
     skeleton = skeletonize(mask)
     rows, cols = np.nonzero(skeleton)
-    pixel_m = geometry.view_width_m / geometry.image_width_px
+    pixel_m = geometry.view_width_m / geometry.image_width_px * (1 - depth / geometry.Z_c_m)
     width = 2.0 * distance[rows, cols] * pixel_m
-    R, p = X_WC.rotation().matrix(), X_WC.translation()
-    to_world = lambda pc: pc @ R.T + p  # noqa: E731 - a two-line transform
+    # Every other crack pixel each way is plenty to paint camera pixels 16× larger.
+    region = np.argwhere(mask[::2, ::2]).astype(float) * 2
     return TouchReconstruction(
-        outline_W=to_world(pixels_to_webcam(boundary, geometry)),
+        outline_W=to_world(pixels_to_webcam(boundary, geometry, depth)),
         centreline_W=to_world(pixels_to_webcam(np.column_stack([rows, cols]).astype(float),
-                                               geometry)),
-        width_m=width)
+                                               geometry, depth)),
+        width_m=width, region_W=to_world(pixels_to_webcam(region, geometry, depth)),
+        corners_W=corners)
 
 
 def merge(touches: list[TouchReconstruction]) -> Reconstruction:

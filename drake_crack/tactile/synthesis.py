@@ -43,14 +43,26 @@ class TactileRenderParams:
 
 
 class TactileRenderer:
-    """Renders 8-bit RGB tactile images (rows × cols of the webcam) from height maps."""
+    """Renders 8-bit RGB tactile images (rows × cols of the webcam) from height maps.
+
+    For speed the shading runs at ``shading_scale`` of the image resolution (the blurred gel is
+    smooth at that scale) and one remap brings it to full resolution together with the webcam's
+    magnification; sensor noise and the surface grain come from banks drawn once, cut at random
+    offsets per frame."""
+
+    NOISE_BANK = 4
+    NOISE_MARGIN_PX = 64
 
     def __init__(self, params: TactileRenderParams = TactileRenderParams(),
-                 geometry: GelSightGeometry = GELSIGHT):
+                 geometry: GelSightGeometry = GELSIGHT, shading_scale: float = 0.5,
+                 seed: int = 0):
         self.params = params
         self.geometry = geometry
+        self._scale = shading_scale
         h, w = geometry.image_height_px, geometry.image_width_px
-        self._pixel_m = geometry.view_width_m / w
+        self._shape = (h, w)
+        self._small = (int(round(h * shading_scale)), int(round(w * shading_scale)))
+        self._pixel_m = geometry.view_width_m / w / shading_scale
         K = webcam_K(geometry)
         self._cu, self._cv = np.float32(K[0, 2]), np.float32(K[1, 2])
         v, u = np.mgrid[0:h, 0:w].astype(np.float32)
@@ -70,13 +82,20 @@ class TactileRenderer:
         self._specular_rgb = params.specular * colors
         self._ambient_rgb = params.ambient * albedo
         # Each LED is brighter on the side of the pad it sits on.
-        side = (((u - self._cu)[..., None] * np.cos(azimuths) +
-                 (v - self._cv)[..., None] * np.sin(azimuths)) / (w / 2))
+        sv, su = np.mgrid[0:self._small[0], 0:self._small[1]].astype(np.float32) / shading_scale
+        side = (((su - self._cu)[..., None] * np.cos(azimuths) +
+                 (sv - self._cv)[..., None] * np.sin(azimuths)) / (w / 2))
         self._gain = (1.0 + params.falloff * side).astype(np.float32).reshape(-1, len(azimuths))
+        bank = np.random.default_rng([seed, 0x6E1])
+        m = self.NOISE_MARGIN_PX
+        self._noise = bank.standard_normal((self.NOISE_BANK, h + m, w + m, 3), dtype=np.float32)
+        grain = bank.standard_normal((h + m, w + m), dtype=np.float32)
+        grain = cv2.GaussianBlur(grain, (0, 0), 1.5)
+        self._grain = grain / grain.std()
 
     def shade(self, height_m: np.ndarray) -> np.ndarray:
-        """Phong (Blinn) shading of the gel surface indented by ``height_m`` (float32 RGB 0..1),
-        in gel-plane pixels."""
+        """Phong (Blinn) shading of the gel surface indented by ``height_m`` (float32 RGB 0..1)
+        at the shading resolution."""
         p = self.params
         scale = np.float32(1.0 / (8 * self._pixel_m))
         gx = cv2.Sobel(height_m, cv2.CV_32F, 1, 0, ksize=3) * scale
@@ -90,6 +109,11 @@ class TactileRenderer:
         image = lambert @ self._diffuse_rgb + specular @ self._specular_rgb + self._ambient_rgb
         return image.reshape(*height_m.shape, 3)
 
+    def _cut(self, bank: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        r, c = rng.integers(0, self.NOISE_MARGIN_PX, 2)
+        h, w = self._shape
+        return bank[r:r + h, c:c + w]
+
     def render(self, height_map_m: np.ndarray, rng: np.random.Generator | None = None
                ) -> np.ndarray:
         """The webcam's (H, W, 3) uint8 RGB image of the gel pressed as ``height_map_m``."""
@@ -97,20 +121,24 @@ class TactileRenderer:
         h = np.asarray(height_map_m, np.float32)
         contact = h > 0
         if p.texture_m > 0 and rng is not None and contact.any():
-            grain = cv2.GaussianBlur(rng.standard_normal(h.shape, dtype=np.float32), (0, 0), 1.5)
-            h = h + np.where(contact, grain * np.float32(p.texture_m / (grain.std() + 1e-9)), 0)
+            h = h + np.where(contact, self._cut(self._grain, rng) * np.float32(p.texture_m), 0)
         if p.elastomer_blur_px > 0:
             h = cv2.GaussianBlur(h, (0, 0), p.elastomer_blur_px)
-        image = self.shade(h)
+        small = cv2.resize(h, (self._small[1], self._small[0]), interpolation=cv2.INTER_AREA)
+        image = self.shade(small) * np.float32(255.0)
+        # One remap: shading resolution → image resolution, magnified about the optical centre
+        # as the webcam sees the pressed gel.
+        magnify = np.float32(1.0)
         if contact.any():
-            pressed = float(np.median(height_map_m[contact]))
-            scale = np.float32(1.0 - pressed / self.geometry.Z_c_m)
-            image = cv2.remap(image, self._cu + (self._u - self._cu) * scale,
-                              self._cv + (self._v - self._cv) * scale, cv2.INTER_LINEAR,
-                              borderMode=cv2.BORDER_REPLICATE)
-        image *= 255.0
+            magnify = np.float32(1.0 - float(np.median(height_map_m[contact])) /
+                                 self.geometry.Z_c_m)
+        s = np.float32(self._scale)
+        map_u = (self._cu + (self._u - self._cu) * magnify + 0.5) * s - 0.5
+        map_v = (self._cv + (self._v - self._cv) * magnify + 0.5) * s - 0.5
+        image = cv2.remap(image, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
         if p.noise_sigma > 0 and rng is not None:
-            image += np.float32(p.noise_sigma) * rng.standard_normal(image.shape, dtype=np.float32)
+            image += np.float32(p.noise_sigma) * self._cut(
+                self._noise[int(rng.integers(self.NOISE_BANK))], rng)
         return np.clip(image, 0, 255).astype(np.uint8)
 
     def magnification(self, height_map_m: np.ndarray) -> float:

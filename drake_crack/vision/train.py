@@ -74,10 +74,13 @@ def _load_samples(config: TrainConfig) -> list[Sample]:
 
 def _learning_rate(config: TrainConfig, step: int) -> float:
     """Linear warm-up, then cosine decay to 2 % of the peak."""
+    # Plain floats: a numpy scalar in the optimiser's state would make the checkpoint unloadable
+    # with ``torch.load(weights_only=True)``.
     if step < config.warmup_steps:
-        return config.learning_rate * (step + 1) / config.warmup_steps
+        return float(config.learning_rate * (step + 1) / config.warmup_steps)
     progress = (step - config.warmup_steps) / max(config.steps - config.warmup_steps, 1)
-    return config.learning_rate * (0.02 + 0.98 * 0.5 * (1 + np.cos(np.pi * min(progress, 1.0))))
+    return float(config.learning_rate *
+                 (0.02 + 0.98 * 0.5 * (1 + np.cos(np.pi * min(progress, 1.0)))))
 
 
 def validate_model(model: torch.nn.Module, samples: list[Sample],

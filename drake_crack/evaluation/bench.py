@@ -1,0 +1,143 @@
+"""``drake-crack bench``: the inspection over default structures and seeds, aggregated like the
+paper's Tables I–III (mean ± SD across structures and seeds), into ``bench.json`` and Markdown.
+
+Every run is a full ``drake-crack inspect`` (its folder is kept under ``runs/bench/<s>_<seed>``);
+the passive scan, ~15 simulated minutes per structure, runs on ``passive_structures`` at the first
+seed only. Table I comes from ``drake-crack eval tactile`` on the tactile data set's held-out
+structures.
+"""
+
+from __future__ import annotations
+
+import json
+import platform
+import time
+from pathlib import Path
+
+import numpy as np
+
+from drake_crack.evaluation.run import run_inspection
+from drake_crack.scenario import load_scenario
+from drake_crack.station.structure_spec import DEFAULT_NAMES, resolve_spec
+
+
+def _mean_sd(values) -> dict:
+    values = [v for v in values if v is not None]
+    if not values:
+        return {"mean": None, "sd": None, "n": 0}
+    return {"mean": round(float(np.mean(values)), 4), "sd": round(float(np.std(values)), 4),
+            "n": len(values)}
+
+
+def aggregate(runs: list[dict]) -> dict:
+    groups = {"without_fakes": [r for r in runs if not r["with_fakes"]],
+              "with_fakes": [r for r in runs if r["with_fakes"]]}
+    table2 = {}
+    for group, members in groups.items():
+        for modality in ("vision", "vision_tactile"):
+            rows = [m["metrics"]["detection"].get(modality) for m in members]
+            rows = [r for r in rows if r]
+            if rows:
+                table2[f"{modality}/{group}"] = {
+                    "pix_acc": _mean_sd([r["pix_acc"] for r in rows]),
+                    "iou": _mean_sd([r["iou"] for r in rows])}
+    table3 = {}
+    for group, members in groups.items():
+        for method in ("vision", "aligned_vision", "passive_tactile", "active_tactile"):
+            rows = [m["metrics"]["reconstruction"].get(method) for m in members]
+            rows = [r for r in rows if r and r.get("mean_mm") is not None]
+            if rows:
+                table3[f"{method}/{group}"] = {k: _mean_sd([r[k] for r in rows]) for k in (
+                    "mean_mm", "sd_mm", "max_mm", "coverage", "robot_time_s")}
+    edges = {k: int(sum(m["metrics"]["edges"].get(k, 0) for m in runs))
+             for k in ("real_total", "real_kept", "fake_total", "fake_rejected",
+                       "spurious_total", "spurious_rejected")}
+    edges_paper = {k: int(sum(m["metrics"].get("edges_paper_rule", {}).get(k, 0) for m in runs))
+                   for k in edges}
+    ratios = [m["metrics"]["reconstruction"]["passive_tactile"]["robot_time_s"] /
+              m["metrics"]["reconstruction"]["active_tactile"]["robot_time_s"]
+              for m in runs if "passive_tactile" in m["metrics"]["reconstruction"]]
+    return {"table2": table2, "table3": table3, "edges": edges, "edges_paper_rule": edges_paper,
+            "passive_over_active_robot_time": [round(r, 2) for r in ratios],
+            "real_time_factor": _mean_sd([m["metrics"].get("timing", {}).get("active", {}).get(
+                "real_time_factor") for m in runs]),
+            "wall_s_per_run": _mean_sd([m["metrics"]["wall_s"] for m in runs])}
+
+
+def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s06",),
+              out_dir: str | Path = "runs/bench", tactile_eval: dict | None = None) -> dict:
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    runs = []
+    started = time.perf_counter()
+    for name in structures:
+        for seed in seeds:
+            method = "all" if (name in passive_structures and seed == seeds[0]) else "active"
+            folder = out / f"{name}_{seed}"
+            metrics_path = folder / "metrics.json"
+            if metrics_path.exists():            # resume: finished runs are kept
+                metrics = json.loads(metrics_path.read_text())
+            else:
+                metrics = run_inspection(structure=name, method=method, seed=seed,
+                                         out_dir=folder)
+            runs.append({"structure": name, "seed": seed, "method": method,
+                         "with_fakes": bool(resolve_spec(name).fakes), "metrics": metrics})
+            print(f"bench: {name} seed {seed} done ({len(runs)} runs, "
+                  f"{time.perf_counter() - started:.0f} s)")
+    scenario = load_scenario()
+    result = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
+              "structures": list(structures), "seeds": list(seeds),
+              "passive_structures": list(passive_structures),
+              "noise": runs[0]["metrics"]["noise"] if runs else {},
+              "contact_detector": scenario.contact_detector.__dict__,
+              "tactile_segmentation": tactile_eval, **aggregate(runs),
+              "runs": [{k: v for k, v in r.items()} for r in runs]}
+    (out / "bench.json").write_text(json.dumps(result, indent=1))
+    return result
+
+
+def _fmt(stat: dict, digits: int = 3) -> str:
+    if stat["mean"] is None:
+        return "—"
+    return f"{stat['mean']:.{digits}f} ± {stat['sd']:.{digits}f}"
+
+
+def markdown_tables(result: dict) -> str:
+    lines = []
+    t1 = result.get("tactile_segmentation")
+    if t1:
+        lines += ["Table I — tactile segmentation (held-out structures)", "",
+                  "| model | images | IoU | TP rate | paper |", "|---|---|---|---|---|",
+                  f"| ResNet-18 OS16, 320×240 (CPU default) | {t1['test_images']} | "
+                  f"{t1['iou']:.3f} | {100 * t1['tp_rate']:.2f} % | 0.97 / 98.87 % |", ""]
+    lines += ["Table II — detection", "", "| modality | fakes | pixAcc | IoU | paper pixAcc / IoU |",
+              "|---|---|---|---|---|"]
+    paper2 = {"vision/without_fakes": "0.899 / 0.504", "vision/with_fakes": "0.866 / 0.376",
+              "vision_tactile/with_fakes": "0.909 / 0.636"}
+    for key, row in result["table2"].items():
+        modality, group = key.split("/")
+        lines.append(f"| {modality.replace('_', '+')} | {'yes' if group == 'with_fakes' else 'no'}"
+                     f" | {_fmt(row['pix_acc'])} | {_fmt(row['iou'])} | {paper2.get(key, '')} |")
+    e = result["edges"]
+    lines += ["", f"Edges (both groups): real kept {e['real_kept']}/{e['real_total']}, fake "
+                  f"rejected {e['fake_rejected']}/{e['fake_total']}, spurious rejected "
+                  f"{e['spurious_rejected']}/{e['spurious_total']}; the paper's rule alone: real "
+                  f"kept {result['edges_paper_rule']['real_kept']}, fake rejected "
+                  f"{result['edges_paper_rule']['fake_rejected']}.", "",
+              "Table III — reconstruction", "",
+              "| method | fakes | MeanD mm | SD mm | MaxD mm | coverage | robot s | paper Mean/SD/Max, s |",
+              "|---|---|---|---|---|---|---|---|"]
+    paper3 = {"vision": "0.82 / 0.92 / 4.87, 1", "aligned_vision": "0.55 / 0.53 / 3.78, 1",
+              "passive_tactile": "0.20 / 0.17 / 0.99, 400", "active_tactile": "0.24 / 0.16 / 0.82, 35"}
+    for key, row in result["table3"].items():
+        method, group = key.split("/")
+        lines.append(f"| {method} | {'yes' if group == 'with_fakes' else 'no'} | "
+                     f"{_fmt(row['mean_mm'])} | {_fmt(row['sd_mm'])} | {_fmt(row['max_mm'])} | "
+                     f"{_fmt(row['coverage'])} | {_fmt(row['robot_time_s'], 1)} | "
+                     f"{paper3.get(method, '')} |")
+    if result["passive_over_active_robot_time"]:
+        lines += ["", f"Passive / active robot time: {result['passive_over_active_robot_time']}"]
+    lines += ["", f"Simulator real-time factor of the active runs: "
+                  f"{_fmt(result['real_time_factor'], 2)}; wall per run "
+                  f"{_fmt(result['wall_s_per_run'], 1)} s."]
+    return "\n".join(lines)

@@ -1,0 +1,38 @@
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform
+
+from drake_crack.evaluation import metrics as M
+
+GT = {
+    "gap_regions": [{"exterior": [[-0.01, -0.0005], [0.01, -0.0005], [0.01, 0.0005],
+                                  [-0.01, 0.0005], [-0.01, -0.0005]], "interiors": []}],
+    "real_cracks": [{"centreline_m": [[-0.01, 0.0], [0.01, 0.0]]}],
+    "fakes": [{"centreline_m": [[-0.01, 0.02], [0.01, 0.02]]}],
+}
+
+
+def test_distance_to_outline_counts_height():
+    segments = M.outline_segments(GT)
+    d = M.distances_to_outline(np.array([[0.0, 0.0005, 0.0], [0.0, 0.0015, 0.0],
+                                         [0.0, 0.0005, 0.0003]]), segments)
+    np.testing.assert_allclose(d, [0.0, 0.001, 0.0003], atol=1e-12)
+
+
+def test_coverage_needs_points_along_the_whole_centreline():
+    half = np.column_stack([np.linspace(-0.01, 0.0, 200), np.zeros(200), np.zeros(200)])
+    assert M.coverage(half, GT) == pytest.approx(0.5 + 0.0005 / 0.02, abs=0.01)
+    assert M.coverage(np.zeros((0, 3)), GT) == 0.0
+    scores = M.reconstruction_scores(half, GT, RigidTransform())
+    assert scores["mean_mm"] == pytest.approx(0.5, abs=0.05)
+
+
+def test_edges_are_labelled_by_the_nearest_ground_truth_mark():
+    edges = {0: np.array([[-0.008, 0.0003, 0.0], [0.008, 0.0002, 0.0]]),
+             1: np.array([[-0.008, 0.0199, 0.0], [0.008, 0.0201, 0.0]]),
+             2: np.array([[-0.008, 0.04, 0.0], [0.008, 0.04, 0.0]])}
+    labels = M.label_edges(edges, GT, RigidTransform())
+    assert labels == {0: "real", 1: "fake", 2: "spurious"}
+    counts = M.edge_counts(labels, rejected={1, 2})
+    assert counts == {"real_total": 1, "real_kept": 1, "fake_total": 1, "fake_rejected": 1,
+                      "spurious_total": 1, "spurious_rejected": 1}
