@@ -77,15 +77,13 @@ def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
         TactileSegmentation(tactile_weights), control_period_s(scenario)))
     builder.Connect(sequencer.GetOutputPort("touch_log"), tactile.get_input_port())
     reconstructor = builder.AddNamedSystem("tactile_reconstructor",
-                                           TactileReconstructor(camera.K()))
+                                           TactileReconstructor())
     builder.Connect(planner.GetOutputPort("contact_plan"),
                     reconstructor.GetInputPort("contact_plan"))
     builder.Connect(sequencer.GetOutputPort("touch_log"), reconstructor.GetInputPort("touch_log"))
     builder.Connect(tactile.get_output_port(), reconstructor.GetInputPort("tactile_results"))
     builder.Connect(station.GetOutputPort("gelsight.X_EC_believed"),
                     reconstructor.GetInputPort("X_EC"))
-    builder.Connect(station.GetOutputPort("camera.X_WC_believed"),
-                    reconstructor.GetInputPort("X_WC"))
     builder.Connect(segmenter.GetOutputPort("segmentation"),
                     reconstructor.GetInputPort("segmentation"))
     builder.ExportOutput(segmenter.GetOutputPort("segmentation"), "segmentation")

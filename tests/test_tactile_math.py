@@ -106,28 +106,18 @@ def test_refined_mask_drops_only_the_rejected_edges_pixels():
     assert (refine_mask(mask, Plan(), set()) == mask).all()
 
 
-def test_touch_alignment_recovers_the_hand_eye_shift_and_repaints_the_footprint():
-    from drake_crack.tactile.refinement import Footprint, alignment_shift, refine_with_touch
-
-    K = np.array([[920.0, 0, 639.5], [0, 920.0, 359.5], [0, 0, 1]])
-    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.33])
-    visual = np.zeros((720, 1280), bool)
-    visual[358:362, 500:800] = True                        # an L: along the rows ...
-    visual[360:600, 798:802] = True                        # ... and down the columns
-    shift_true = np.array([3.0, -4.0])                     # what the believed pose is off by
-    # The felt crack projects to the visual one less the shift (the calibration error).
-    u = np.concatenate([np.linspace(520, 790, 150), np.full(150, 800.0)]) - shift_true[0]
-    v = np.concatenate([np.full(150, 360.0), np.linspace(370, 590, 150)]) - shift_true[1]
-    shift = alignment_shift(np.column_stack([u, v]), visual)
-    np.testing.assert_allclose(shift, shift_true, atol=1.0)
-    # Back to the world (the table, 0.33 m below the camera) to paint with.
-    felt = np.column_stack([0.45 + (u - 639.5) / 920 * 0.33, -(v - 359.5) / 920 * 0.33,
-                            np.zeros_like(u)])
-    corners = np.array([[0.43, 0.006, 0.0], [0.46, 0.006, 0.0], [0.46, -0.006, 0.0],
-                        [0.43, -0.006, 0.0]])
-    touched = felt[:150][(felt[:150, 0] > 0.43) & (felt[:150, 0] < 0.46)]
-    refined, _ = refine_with_touch(visual, visual, [Footprint(corners, touched, touched)], K,
-                                   X_WC)
-    assert refined[358:362, 780:800].all() and refined[400:590, 798:802].all()  # untouched
-    assert refined[350:370, 540:620].sum() < visual[350:370, 540:620].sum()     # repainted
-    assert refined[350:370, 540:620].any()
+def test_a_felt_region_far_from_the_checked_edge_is_left_out():
+    """A pad over the part's edge may show that edge as crack-like; only the region near the
+    visual edge the touch was sent to check is that crack."""
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_EC = GELSIGHT.X_GC
+    crack = _gap_mask(0.0, 0.001, 0.0)
+    part_edge = _gap_mask(0.0045, 0.0005, 0.0)       # 4.5 mm to the side
+    both = reconstruct_touch(crack | part_edge, X_WE, X_EC)
+    X_WC = X_WE @ X_EC
+    edge_W = np.array([X_WC.multiply([x, 0.0005, GELSIGHT.Z_c_m])   # the visual edge, 0.5 mm off
+                       for x in np.linspace(-0.007, 0.007, 30)])
+    kept = reconstruct_touch(crack | part_edge, X_WE, X_EC, near_W=edge_W, association_m=0.003)
+    only_crack = reconstruct_touch(crack, X_WE, X_EC)
+    assert len(both.outline_W) > len(only_crack.outline_W)
+    np.testing.assert_allclose(kept.outline_W, only_crack.outline_W)

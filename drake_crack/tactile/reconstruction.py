@@ -12,7 +12,9 @@ P_W = X_WE · X_EC · P_C.
 Per touch the mask gives its boundary (the crack outline) and its skeleton with the local width
 (twice the distance from the skeleton to the boundary, in gel-plane pixels of 14 mm / 640). All
 touches are merged into world points; ``crack_polylines`` orders an edge's centreline points along
-the planned edge. Pure functions.
+the planned edge. A pad that hangs over the part's edge may show that edge as crack-like; given
+the visual edges the touch was sent to check (``near_W``), crack regions with no pixel within
+``association_m`` of them are left out. Pure functions.
 """
 
 from __future__ import annotations
@@ -23,6 +25,8 @@ import cv2
 import numpy as np
 from pydrake.math import RigidTransform
 from skimage.morphology import skeletonize
+
+from scipy.spatial import cKDTree
 
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
 
@@ -67,17 +71,25 @@ def pixels_to_webcam(pixels_rc: np.ndarray, geometry: GelSightGeometry = GELSIGH
 
 def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
                       geometry: GelSightGeometry = GELSIGHT,
-                      press_force_N: float = 0.0) -> TouchReconstruction:
-    """One touch; ``press_force_N`` = 0 is the paper's model (points on the undeformed gel)."""
+                      press_force_N: float = 0.0, near_W: np.ndarray | None = None,
+                      association_m: float = 0.003) -> TouchReconstruction:
+    """One touch; ``press_force_N`` = 0 is the paper's model (points on the undeformed gel).
+    ``near_W`` (N, 3): points of the visual edges this touch checks; None keeps every region."""
     mask = np.asarray(mask, bool)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
-    keep = np.zeros(count, bool)
-    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= MIN_REGION_PX
-    mask = keep[labels]
     X_WC = X_WE @ X_EC
     depth = press_depth_m(press_force_N, geometry)
     R, p = X_WC.rotation().matrix(), X_WC.translation()
     to_world = lambda pc: pc @ R.T + p  # noqa: E731 - a two-line transform
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
+    keep = np.zeros(count, bool)
+    keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= MIN_REGION_PX
+    if near_W is not None and len(near_W) and keep.any():
+        tree = cKDTree(np.asarray(near_W, float))
+        for label in np.nonzero(keep)[0]:
+            pixels = np.argwhere(labels == label)[::4].astype(float)
+            distance, _ = tree.query(to_world(pixels_to_webcam(pixels, geometry, depth)))
+            keep[label] = distance.min() <= association_m
+    mask = keep[labels]
     h, w = mask.shape
     corners = to_world(pixels_to_webcam(np.array([[-0.5, -0.5], [-0.5, w - 0.5],
                                                   [h - 0.5, w - 0.5], [h - 0.5, -0.5]]),

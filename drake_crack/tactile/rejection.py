@@ -20,6 +20,9 @@ class RejectionParams:
     min_area_fraction: float = 1.0 / 50.0      # a tactile mask below this is "no crack"
     max_empty_touches: int = 2                 # the paper: reject on *more than* this many
     max_empty_share: float = 0.5               # our rule for edges with few touches
+    # A felt crack region with no pixel this near (m) the visual edge the touch was sent to check
+    # is something else: a part edge under an overhanging pad. Hand-eye error is ~2 mm.
+    association_m: float = 0.003
 
 
 @dataclass(frozen=True)
