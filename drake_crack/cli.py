@@ -132,6 +132,28 @@ def _bench(args) -> int:
     return 0
 
 
+def _robot_check(args) -> int:
+    from drake_crack.scenario import RtdeUr5, load_scenario
+    from drake_crack.station.hardware_station import driver_from_scenario
+    from hw_ur5_rtde.check import robot_check_report
+    from hw_ur5_rtde.driver import HostNotAllowed, RobotFault
+
+    scenario = load_scenario(args.scenario)
+    if not isinstance(scenario.arm, RtdeUr5):
+        print(f"drake-crack robot-check: error: {args.scenario}: arm must be !RtdeUr5",
+              file=sys.stderr)
+        return 2
+    scenario.arm.host = args.host
+    try:
+        report, ready = robot_check_report(driver_from_scenario(scenario, args.log))
+    except (HostNotAllowed, RobotFault, OSError, RuntimeError) as e:
+        print(f"drake-crack robot-check: {type(e).__name__}: {e}", file=sys.stderr)
+        return 1
+    print(f"UR5 at {args.host} ({scenario.arm.controller})")
+    print(report)
+    return 0 if ready else 1
+
+
 def _plan(args) -> int:
     from drake_crack.planning.preview import run_plan_preview
     from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
@@ -224,6 +246,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tactile-data", default="data/tactile")
     p.add_argument("--out", default="runs/bench")
     p.set_defaults(func=_bench)
+
+    p = sub.add_parser("robot-check", help="connect to the UR5 over RTDE and print its "
+                                           "controller version, modes, joints and wrench")
+    p.add_argument("--host", required=True, help="the controller's address (must be in the "
+                                                 "scenario's arm.allowed_hosts)")
+    p.add_argument("--scenario", default="diagrams/hardware_ur5.yaml")
+    p.add_argument("--log", default=None, help="append the driver's JSON-lines log here")
+    p.set_defaults(func=_robot_check)
 
     p = sub.add_parser("plan", help="capture, segment and plan the contacts; draw the plan")
     p.add_argument("--scenario", default=None)

@@ -22,7 +22,8 @@ from drake_crack.motion.builder import AddTouchController, control_period_s
 from drake_crack.motion.sequencer import TouchTargets
 from drake_crack.planning.contacts import ContactPlan, planning_params
 from drake_crack.planning.system import ContactPlanner
-from drake_crack.scenario import Scenario
+from drake_crack.scenario import RtdeUr5, Scenario
+from drake_crack.station.hardware_station import MakeHardwareStation
 from drake_crack.station.station import MakeInspectionStation
 from drake_crack.tactile.reconstructor import TactileReconstructor
 from drake_crack.tactile.segmenter import (DEFAULT_TACTILE_WEIGHTS, TactileCrackSegmenter,
@@ -54,11 +55,19 @@ class PlanTargets(LeafSystem):
 def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
                           meshcat: Meshcat | None = None,
                           vision_weights: str | Path = DEFAULT_VISION_WEIGHTS,
-                          tactile_weights: str | Path = DEFAULT_TACTILE_WEIGHTS) -> Diagram:
+                          tactile_weights: str | Path = DEFAULT_TACTILE_WEIGHTS,
+                          arm_driver=None) -> Diagram:
     """The active inspection Diagram (named ``inspection``). Exports ``segmentation``,
-    ``contact_plan``, ``touch_log``, ``tactile_results``, ``tactile_report`` and ``done``."""
+    ``contact_plan``, ``touch_log``, ``tactile_results``, ``tactile_report`` and ``done``.
+    With ``arm: !RtdeUr5`` the station is the hardware one on ``arm_driver`` (connected)."""
     builder = DiagramBuilder()
-    station = builder.AddNamedSystem("station", MakeInspectionStation(scenario, meshcat))
+    if isinstance(scenario.arm, RtdeUr5):
+        if arm_driver is None:
+            raise ValueError("arm: !RtdeUr5 needs a connected arm_driver")
+        station = builder.AddNamedSystem("station", MakeHardwareStation(scenario, arm_driver,
+                                                                        meshcat))
+    else:
+        station = builder.AddNamedSystem("station", MakeInspectionStation(scenario, meshcat))
     camera = scenario.camera
     segmenter = builder.AddNamedSystem("visual_crack_segmenter", VisualCrackSegmenter(
         camera.width, camera.height, weights_path=vision_weights))

@@ -223,6 +223,19 @@ class RtdeUr5:
     frequency_hz: float = 125.0
     initial_q_rad: list[float] = _list(2.24, -1.9, 1.9, -1.57, -1.57, 0.0)
     base_position_m: list[float] = _list(0.0, 0.0, 0.0)
+    # The controller stops the program when commands pause longer than 1 / watchdog_hz.
+    watchdog_hz: float = 2.0
+    # A streamed joint command farther than this from the measured joints stops the arm.
+    max_tracking_error_rad: float = 0.05
+    # ``simulated``: the RGB-D camera and the GelSight are rendered by the simulation following
+    # the real arm (hardware-in-the-loop); ``real``: a RealSense D435i and the GelSight webcam.
+    sensors: str = "real"
+    gelsight_device: str = "0"
+    gelsight_exposure: float | None = None
+    realsense_serial: str = ""
+    # Start the loopback controller emulator (hw_ur5_rtde.emulator) on ``host`` = 127.0.0.1 for
+    # this run, its virtual plate at the structure's top face.
+    launch_emulator: bool = False
 
 
 ArmDriver = Union[SimUr5, RtdeUr5]
@@ -353,6 +366,14 @@ def validate(scenario: Scenario) -> Scenario:
         if arm.host not in arm.allowed_hosts:
             raise ScenarioError(f"arm.host: {arm.host!r} is not in arm.allowed_hosts "
                                 f"{arm.allowed_hosts}")
+        if arm.sensors not in ("real", "simulated"):
+            raise ScenarioError(f"arm.sensors: must be real or simulated, got {arm.sensors!r}")
+        if arm.launch_emulator and arm.host != "127.0.0.1":
+            raise ScenarioError(f"arm.launch_emulator: the emulator binds 127.0.0.1 only, but "
+                                f"arm.host is {arm.host!r}")
+        _check_vector(arm.initial_q_rad, "arm.initial_q_rad", 6)
+        if not 0 < arm.frequency_hz <= 500:
+            raise ScenarioError(f"arm.frequency_hz: must be in (0, 500], got {arm.frequency_hz}")
     for name in ("max_velocity_rad_s", "max_acceleration_rad_s2", "max_jerk_rad_s3"):
         _check_vector(getattr(s.motion, name), f"motion.{name}", 6)
     d = s.contact_detector

@@ -11,6 +11,7 @@ The run folder: ``metrics.json``, ``report.html``, ``meshcat.html``, ``contact_p
 
 from __future__ import annotations
 
+import contextlib
 import json
 import time
 import traceback
@@ -32,7 +33,8 @@ from drake_crack.motion.passive_scan import passive_targets
 from drake_crack.motion.touch_log import timing_summary
 from drake_crack.pipeline import MakeInspectionDiagram
 from drake_crack.planning.picture import plan_overlay
-from drake_crack.scenario import Scenario, load_scenario
+from drake_crack.scenario import RtdeUr5, Scenario, load_scenario
+from drake_crack.station.hardware_station import driver_from_scenario, launch_emulator_for
 from drake_crack.station.snapshot import ground_truth_overlay
 from drake_crack.station.structure_spec import resolve_spec
 from drake_crack.station.station import station_info
@@ -46,6 +48,8 @@ from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 METHODS = ("active", "passive", "vision", "aligned-vision", "all")
 # After the sequencer is done, the tactile segmenter needs a tick to see the last touch.
 SETTLE_S = 0.05
+# The emulator outlives any one hardware-in-the-loop inspection of a default structure.
+EMULATOR_LIFETIME_S = 1800.0
 
 
 def _noise(scenario: Scenario) -> dict:
@@ -56,10 +60,12 @@ def _noise(scenario: Scenario) -> dict:
             "repeatability_m": scenario.arm.repeatability_m}
 
 
-def _simulate_until_done(diagram, context, n_targets_of, limit_s: float, label: str) -> float:
+def _simulate_until_done(diagram, context, n_targets_of, limit_s: float, label: str,
+                         realtime_rate: float = 0.0) -> float:
     """Advances until the ``done`` output is set; returns wall seconds. A progress bar follows the
-    touch log."""
+    touch log. A real arm needs ``realtime_rate`` 1: the Diagram may not run ahead of it."""
     simulator = Simulator(diagram, context)
+    simulator.set_target_realtime_rate(realtime_rate)
     simulator.Initialize()
     start = time.perf_counter()
     with tqdm(desc=label, unit="touch") as bar:
@@ -75,15 +81,17 @@ def _simulate_until_done(diagram, context, n_targets_of, limit_s: float, label: 
 
 
 def run_active(scenario: Scenario, out: Path, meshcat: Meshcat, vision_weights,
-               tactile_weights, limit_s: float) -> dict:
-    diagram = MakeInspectionDiagram(scenario, out, meshcat, vision_weights, tactile_weights)
+               tactile_weights, limit_s: float, arm_driver=None) -> dict:
+    diagram = MakeInspectionDiagram(scenario, out, meshcat, vision_weights, tactile_weights,
+                                    arm_driver)
     context = diagram.CreateDefaultContext()
     plan_port = diagram.GetOutputPort("contact_plan")
     meshcat.StartRecording()
     try:
         wall = _simulate_until_done(diagram, context,
                                     lambda c: len(plan_port.Eval(c).contacts), limit_s,
-                                    "active touches")
+                                    "active touches",
+                                    realtime_rate=1.0 if arm_driver is not None else 0.0)
     finally:
         meshcat.StopRecording()
         meshcat.PublishRecording()
@@ -121,6 +129,20 @@ def run_passive(scenario: Scenario, out: Path, tactile_weights, limit_s: float) 
             "reconstruction": merge(touches)}
 
 
+@contextlib.contextmanager
+def _real_arm(scenario: Scenario, out: Path):
+    """The connected RTDE driver (its command log in ``arm_log.jsonl``), on a loopback emulator
+    launched for the run when the scenario asks for one; the arm is stopped and closed after."""
+    with contextlib.ExitStack() as stack:
+        if scenario.arm.launch_emulator:
+            stack.enter_context(launch_emulator_for(scenario, EMULATOR_LIFETIME_S,
+                                                    workdir=out / "emulator"))
+        driver = driver_from_scenario(scenario, log_path=out / "arm_log.jsonl")
+        driver.connect()
+        stack.callback(driver.close)
+        yield driver
+
+
 def run_inspection(scenario_path: str | None = None, structure: str | None = None,
                    method: str = "active", seed: int | None = None,
                    out_dir: str | Path = "runs/inspect", serve_meshcat: bool = False,
@@ -129,6 +151,9 @@ def run_inspection(scenario_path: str | None = None, structure: str | None = Non
     if method not in METHODS:
         raise ValueError(f"method: must be one of {METHODS}, got {method!r}")
     scenario = load_scenario(scenario_path)
+    if isinstance(scenario.arm, RtdeUr5) and method not in ("active", "vision", "aligned-vision"):
+        raise ValueError(f"method: {method!r} on the real arm is not supported (the passive "
+                         f"scan is a simulation baseline); use active")
     if structure is not None:
         resolve_spec(structure)
         scenario.structure.spec = structure
@@ -152,8 +177,15 @@ def run_inspection(scenario_path: str | None = None, structure: str | None = Non
     stage = "active inspection"
     try:
         # The vision baselines come from the active run's capture; alone they still need one.
-        active = run_active(scenario, out, meshcat, vision_weights, tactile_weights, limit_s) \
-            if method in ("active", "all", "vision", "aligned-vision") else None
+        if method not in ("active", "all", "vision", "aligned-vision"):
+            active = None
+        elif isinstance(scenario.arm, RtdeUr5):
+            stage = "active inspection on the RTDE arm"
+            with _real_arm(scenario, out) as driver:
+                active = run_active(scenario, out, meshcat, vision_weights, tactile_weights,
+                                    limit_s, driver)
+        else:
+            active = run_active(scenario, out, meshcat, vision_weights, tactile_weights, limit_s)
         if active is not None:
             stage = "vision baselines"
             mask = active["segmentation"].mask

@@ -80,7 +80,6 @@ def AddTouchController(builder: DiagramBuilder, station: Diagram, scenario: Scen
         q_home, X_WB, GELSIGHT.X_GF, joint_limits(scenario), period))
     detector = builder.AddNamedSystem("force_contact_detector",
                                       ForceContactDetector(scenario.contact_detector, period))
-    gel = builder.AddNamedSystem("gelsight.contact_fraction", GelContactFraction())
     builder.Connect(sequencer.GetOutputPort("motion_request"), source.GetInputPort("request"))
     builder.Connect(source.GetOutputPort("position_command"),
                     station.GetInputPort("ur5.position"))
@@ -99,8 +98,13 @@ def AddTouchController(builder: DiagramBuilder, station: Diagram, scenario: Scen
     builder.Connect(sequencer.GetOutputPort("X_WF_measured"), detector.GetInputPort("X_WF"))
     builder.Connect(station.GetOutputPort("ur5.wrench_measured"),
                     detector.GetInputPort("wrench_W"))
-    builder.Connect(station.GetOutputPort("gelsight.height_map"), gel.get_input_port())
-    builder.Connect(gel.get_output_port(), detector.GetInputPort("gel_contact_fraction"))
+    if station.HasOutputPort("gelsight.contact_fraction"):      # a real GelSight's own signal
+        builder.Connect(station.GetOutputPort("gelsight.contact_fraction"),
+                        detector.GetInputPort("gel_contact_fraction"))
+    else:
+        gel = builder.AddNamedSystem("gelsight.contact_fraction", GelContactFraction())
+        builder.Connect(station.GetOutputPort("gelsight.height_map"), gel.get_input_port())
+        builder.Connect(gel.get_output_port(), detector.GetInputPort("gel_contact_fraction"))
     return sequencer, detector
 
 

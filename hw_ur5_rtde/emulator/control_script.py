@@ -88,12 +88,12 @@ def read_script(text: str) -> ScriptFacts:
 
 
 def complete_program(buffer: str) -> str | None:
-    """The first complete top-level program (``def``/``sec`` … a column-0 ``end``) in the text
-    received on the script port, or None while it is incomplete."""
+    """The first complete top-level program (``def``/``sec`` … a column-0 ``end`` line) in the
+    text received on the script port, or None while it is incomplete."""
     start = min((i for i in (buffer.find("def "), buffer.find("sec ")) if i >= 0), default=-1)
     if start < 0:
         return None
-    m = re.search(r"^end[ \t]*\r?$", buffer[start:], flags=re.MULTILINE)
+    m = re.search(r"^end[ \t]*\r?\n", buffer[start:], flags=re.MULTILINE)
     if not m:
         return None
     return buffer[start:start + m.end()]

@@ -1,0 +1,860 @@
+"""The UR5 arm driver over RTDE (ur_rtde), for a CB3 or an e-Series controller.
+
+Frames and units: every pose and wrench is in the controller's base frame B (``kinematics``);
+``X_BT`` is the TCP pose in B as a 4×4 transform, ``tcp_pose`` the same as UR's
+``[x, y, z, rx, ry, rz]`` (m, rotation vector in rad); joint angles in rad, speeds in rad/s or m/s,
+accelerations in rad/s² or m/s²; ``wrench_N`` is ``[Fx, Fy, Fz, Tx, Ty, Tz]`` (N, N·m) as the
+controller reports ``actual_TCP_force`` — on a CB3 estimated from joint currents, on an e-Series
+from the flange sensor.
+
+Safety design:
+
+- Only hosts in ``allowed_hosts`` are contacted; any other raises ``HostNotAllowed`` before a
+  socket is opened.
+- Speeds and accelerations are clamped to ``DriverLimits``; a guarded press's force cap never
+  exceeds ``DriverLimits.force_cap_max_N``.
+- The controller's RTDE watchdog is armed at connect (``watchdog_hz``) and kicked by the press and
+  move loops and, between them, by a keep-alive thread. After a fault the kicks stop, so the
+  controller stops the program (and the arm) even when the driver's own stop cannot get through.
+- ur_rtde fails silently (``False`` returns, stale state after a lost connection). Every ``False``
+  and every safety condition is turned into a ``RobotFault`` subclass — ``ConnectionLost``,
+  ``StreamStalled`` (timestamp not advancing), ``ProtectiveStop``, ``EmergencyStop``,
+  ``SafetyFault``, ``RobotNotReady``, ``ProgramNotRunning``, ``CommandRejected``,
+  ``MotionIncomplete`` — raised after a best-effort stop.
+- ur_rtde's waiting commands can block for up to 300 s when the stream is gone; the driver sends
+  moves asynchronously, waits for them itself, and runs the commands that do wait (stops,
+  ``zeroFtSensor``, ``setWatchdog``, the moves' handshake) in a helper thread with a timeout
+  (ur_rtde releases the GIL while it waits).
+- With ``log_path`` every command and result is appended as one JSON line, flushed per line.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import threading
+import time
+from abc import ABC, abstractmethod
+from collections import deque
+from dataclasses import dataclass
+
+import numpy as np
+
+from hw_ur5_rtde import kinematics as kin
+
+ROBOT_MODE_RUNNING = 7
+RUNTIME_PLAYING = 2
+ROBOT_MODE_NAMES = {-1: "NO_CONTROLLER", 0: "DISCONNECTED", 1: "CONFIRM_SAFETY", 2: "BOOTING",
+                    3: "POWER_OFF", 4: "POWER_ON", 5: "IDLE", 6: "BACKDRIVE", 7: "RUNNING",
+                    8: "UPDATING_FIRMWARE"}
+SAFETY_MODE_NAMES = {1: "NORMAL", 2: "REDUCED", 3: "PROTECTIVE_STOP", 4: "RECOVERY",
+                     5: "SAFEGUARD_STOP", 6: "SYSTEM_EMERGENCY_STOP", 7: "ROBOT_EMERGENCY_STOP",
+                     8: "VIOLATION", 9: "FAULT", 10: "VALIDATE_JOINT_ID",
+                     11: "UNDEFINED_SAFETY_MODE", 12: "AUTOMATIC_MODE_SAFEGUARD_STOP",
+                     13: "SYSTEM_THREE_POSITION_ENABLING_STOP"}
+# Bits of safety_status_bits.
+_BIT_PROTECTIVE, _BIT_SAFEGUARD = 1 << 2, 1 << 4
+_BITS_EMERGENCY = (1 << 5) | (1 << 6) | (1 << 7)
+_BITS_FAULT = (1 << 8) | (1 << 9)
+
+CONTACT, FORCE_CAP, TRAVEL_LIMIT, TIMEOUT = "contact", "force_cap", "travel_limit", "timeout"
+PRESS_REASONS = (CONTACT, FORCE_CAP, TRAVEL_LIMIT, TIMEOUT)
+
+
+# -- errors ---------------------------------------------------------------------------------------
+class HostNotAllowed(PermissionError):
+    """The host is not in the driver's allow-list; nothing was contacted."""
+
+
+class RobotFault(RuntimeError):
+    """The arm cannot go on. ``health`` is the driver's last view of the controller (or None)."""
+
+    def __init__(self, message: str, health: "ArmHealth | None" = None):
+        super().__init__(message)
+        self.health = health
+
+
+class ConnectionLost(RobotFault):
+    """The RTDE connection is gone (or never came up)."""
+
+
+class StreamStalled(RobotFault):
+    """The RTDE stream stopped: the controller timestamp did not advance for too long."""
+
+
+class ProtectiveStop(RobotFault):
+    """The controller is protective-stopped (safety status bit 2)."""
+
+
+class EmergencyStop(RobotFault):
+    """An emergency stop is active (safety status bits 5–7)."""
+
+
+class SafetyFault(RobotFault):
+    """A safeguard stop, a safety violation or a safety fault (safety status bits 4, 8, 9)."""
+
+
+class RobotNotReady(RobotFault):
+    """The arm is not powered with brakes released (robot mode is not RUNNING)."""
+
+
+class ProgramNotRunning(RobotFault):
+    """ur_rtde's control script is not running on the controller (stopped or paused)."""
+
+
+class CommandRejected(RobotFault):
+    """A ur_rtde command returned False (or did not return in time) with no safety cause seen."""
+
+
+class MotionIncomplete(RobotFault):
+    """A move ended (or timed out) away from its target with no other fault seen."""
+
+
+# -- data -----------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class DriverLimits:
+    """Upper bounds every command is clamped to (rad/s, rad/s², m/s, m/s², N, m), the stop
+    decelerations and the arrival tolerances of moves."""
+
+    joint_speed_rad_s: float = 1.0
+    joint_accel_rad_s2: float = 2.0
+    tcp_speed_m_s: float = 0.25
+    tcp_accel_m_s2: float = 1.2
+    press_speed_max_m_s: float = 0.02
+    press_accel_m_s2: float = 0.5
+    force_cap_max_N: float = 30.0
+    press_travel_max_m: float = 0.05
+    stop_joint_accel_rad_s2: float = 4.0
+    stop_tcp_accel_m_s2: float = 1.0
+    joint_tolerance_rad: float = 1e-3
+    position_tolerance_m: float = 1e-3
+    rotation_tolerance_rad: float = 1e-2
+
+
+@dataclass(frozen=True)
+class ArmHealth:
+    """The controller's condition. ``stream_age_s``: wall time since the RTDE timestamp last
+    advanced; ``robot_mode``/``safety_mode`` with their names; ``controller_version`` as the
+    dashboard reports it (``5.11.1.108318``)."""
+
+    connected: bool
+    program_running: bool
+    protective_stop: bool
+    emergency_stop: bool
+    robot_mode: int
+    robot_mode_name: str
+    safety_mode: int
+    safety_mode_name: str
+    safety_status_bits: int
+    controller_version: str
+    stream_age_s: float
+    faulted: bool
+
+    @property
+    def ok(self) -> bool:
+        return (self.connected and self.program_running and not self.protective_stop
+                and not self.emergency_stop and self.robot_mode == ROBOT_MODE_RUNNING
+                and not self.faulted)
+
+
+@dataclass(frozen=True)
+class ArmState:
+    """One RTDE sample: controller time ``t_s`` (s), joints ``q_rad`` / ``qd_rad_s`` (6,), the TCP
+    pose ``X_BT`` (4×4 in B) and ``tcp_pose`` ([x, y, z, rx, ry, rz]), ``wrench_N`` (6,) in B."""
+
+    t_s: float
+    q_rad: np.ndarray
+    qd_rad_s: np.ndarray
+    X_BT: np.ndarray
+    tcp_pose: np.ndarray
+    wrench_N: np.ndarray
+
+
+@dataclass(frozen=True)
+class MoveResult:
+    """Where a move ended: joints (rad), the TCP pose X_BT (4×4 in B), the remaining error (rad for
+    joint moves, m for linear ones) and how long it took (s, wall clock)."""
+
+    q_rad: np.ndarray
+    X_BT: np.ndarray
+    error: float
+    duration_s: float
+
+
+@dataclass(frozen=True)
+class PressResult:
+    """How a guarded press ended.
+
+    ``reason``: ``contact`` (the filtered press force reached the threshold), ``force_cap`` (the
+    unfiltered tared force magnitude reached the cap), ``travel_limit`` or ``timeout``. The press
+    force is the tared force along −``direction`` (the surface pushing back), N. ``*_latch`` are
+    at the sample that decided, ``*_final`` after the arm stopped; ``travel_m`` is measured along
+    ``direction`` from the start; ``tare_N`` is the force (3,) subtracted; times in s."""
+
+    reason: str
+    press_force_N: float
+    peak_force_N: float
+    travel_m: float
+    X_BT_latch: np.ndarray
+    X_BT_final: np.ndarray
+    q_latch_rad: np.ndarray
+    q_final_rad: np.ndarray
+    t_latch_s: float
+    duration_s: float
+    samples: int
+    tare_N: np.ndarray
+    direction: np.ndarray
+
+    @property
+    def contact(self) -> bool:
+        return self.reason == CONTACT
+
+
+# -- the interface --------------------------------------------------------------------------------
+class ArmDriver(ABC):
+    """What the station needs from an arm (the simulated one or a real UR5). Faults raise
+    ``RobotFault`` subclasses; a guarded press's ordinary endings are reasons, not errors."""
+
+    @abstractmethod
+    def connect(self) -> None: ...
+
+    @abstractmethod
+    def close(self) -> None: ...
+
+    @abstractmethod
+    def health(self) -> ArmHealth: ...
+
+    @abstractmethod
+    def state(self) -> ArmState: ...
+
+    @abstractmethod
+    def move_joints(self, q_rad, speed_rad_s: float | None = None,
+                    accel_rad_s2: float | None = None) -> MoveResult: ...
+
+    @abstractmethod
+    def move_linear(self, pose, speed_m_s: float | None = None,
+                    accel_m_s2: float | None = None) -> MoveResult: ...
+
+    @abstractmethod
+    def guarded_press(self, direction, speed_m_s: float, threshold_N: float, force_cap_N: float,
+                      travel_limit_m: float, timeout_s: float, tare: bool = True) -> PressResult:
+        ...
+
+    @abstractmethod
+    def stop(self) -> bool: ...
+
+    def __enter__(self):
+        self.connect()
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+class JsonLinesLog:
+    """Append-only JSON-lines log: each record is one line, appended and closed at once, so a
+    fault or a crash later leaves every earlier line whole. Thread-safe; ``path`` None logs
+    nothing."""
+
+    def __init__(self, path):
+        self.path = path
+        self._lock = threading.Lock()
+
+    def write(self, event: str, **fields) -> None:
+        if self.path is None:
+            return
+        line = json.dumps({"wall": time.time(), "event": event, **fields}, default=_jsonable)
+        with self._lock, open(self.path, "a", encoding="utf-8") as f:
+            f.write(line + "\n")
+
+
+def _jsonable(value):
+    if isinstance(value, np.ndarray):
+        return value.tolist()
+    if isinstance(value, (np.floating, np.integer, np.bool_)):
+        return value.item()
+    return repr(value)
+
+
+def _clamp(value: float | None, default: float, limit: float, what: str) -> float:
+    v = default if value is None else float(value)
+    if not math.isfinite(v) or v <= 0.0:
+        raise ValueError(f"{what} must be a positive number, got {value!r}")
+    return min(v, limit)
+
+
+class RtdeUr5Driver(ArmDriver):
+    """A UR5 over RTDE. ``controller``: ``cb3`` or ``e-series``; ``frequency_hz``: the RTDE rate
+    (None: the controller's, 125 Hz CB3 / 500 Hz e-Series); ``watchdog_hz``: the minimum rate the
+    controller must see input updates at before it stops the program; ``stall_timeout_s``: how long
+    the RTDE timestamp may stand still before ``StreamStalled``; ``command_timeout_s``: the longest
+    a waiting ur_rtde command may take; ``log_path``: the JSON-lines log (None: no log)."""
+
+    def __init__(self, host: str, allowed_hosts, controller: str = "cb3",
+                 frequency_hz: float | None = None, limits: DriverLimits | None = None, *,
+                 log_path=None, watchdog_hz: float = 2.0, stall_timeout_s: float = 0.5,
+                 command_timeout_s: float = 5.0):
+        if controller not in ("cb3", "e-series"):
+            raise ValueError(f"controller must be 'cb3' or 'e-series', got {controller!r}")
+        self.host = str(host).strip()
+        self.allowed_hosts = tuple(str(h).strip() for h in allowed_hosts)
+        self.controller = controller
+        self.frequency_hz = frequency_hz
+        self.limits = limits or DriverLimits()
+        self.watchdog_hz = float(watchdog_hz)
+        self.stall_timeout_s = float(stall_timeout_s)
+        self.command_timeout_s = float(command_timeout_s)
+        self._check_host()
+        self.log = JsonLinesLog(log_path)
+        self._r = self._c = self._dashboard = None
+        self.controller_version = ""
+        self._lock = threading.RLock()
+        self._faulted = False
+        self._stuck_call: str | None = None
+        self._keepalive: threading.Thread | None = None
+        self._keepalive_stop = threading.Event()
+        self._last_t = -1.0
+        self._last_t_wall = 0.0
+        self._activity: str | None = None
+
+    # -- connection -------------------------------------------------------------------------
+    def _check_host(self) -> None:
+        allowed = {h.lower() for h in self.allowed_hosts}
+        if self.host.lower() not in allowed:
+            raise HostNotAllowed(f"host {self.host!r} is not in allowed_hosts "
+                                 f"{list(self.allowed_hosts)}; nothing was contacted")
+
+    def connect(self) -> None:
+        """Open the receive and control interfaces (uploading ur_rtde's control script), check
+        they really stream, read the controller version and arm the watchdog."""
+        self._check_host()
+        import dashboard_client
+        import rtde_control
+        import rtde_receive
+
+        freq = -1.0 if self.frequency_hz is None else float(self.frequency_hz)
+        self.log.write("connect", host=self.host, controller=self.controller, frequency_hz=freq,
+                       limits=self.limits.__dict__, watchdog_hz=self.watchdog_hz)
+        try:
+            self._open(rtde_receive, rtde_control, dashboard_client, freq)
+        except BaseException:
+            self._teardown()
+            raise
+        self.log.write("connected", controller_version=self.controller_version,
+                       q_rad=self._r.getActualQ())
+
+    def _open(self, rtde_receive, rtde_control, dashboard_client, freq: float) -> None:
+        try:
+            self._r = rtde_receive.RTDEReceiveInterface(self.host, freq)
+        except RuntimeError as e:
+            raise self._logged(ConnectionLost(f"RTDE receive interface to {self.host}: {e}"))
+        # ur_rtde does not raise when the controller never streams: it reports not connected
+        # and an empty joint vector.
+        if not self._r.isConnected() or len(self._r.getActualQ()) != 6:
+            raise self._logged(ConnectionLost(
+                f"RTDE receive interface to {self.host} is not streaming (isConnected="
+                f"{self._r.isConnected()}, actual_q={self._r.getActualQ()})"))
+        try:
+            self._c = rtde_control.RTDEControlInterface(self.host, freq)
+        except RuntimeError as e:
+            raise self._logged(ConnectionLost(f"RTDE control interface to {self.host}: {e}"))
+        if not self._c.isConnected() or not self._c.isProgramRunning():
+            raise self._logged(ProgramNotRunning(
+                f"ur_rtde's control script did not start on {self.host} (isConnected="
+                f"{self._c.isConnected()}, isProgramRunning={self._c.isProgramRunning()})"))
+        self._dashboard = dashboard_client.DashboardClient(self.host)
+        self._dashboard.connect()
+        if self._dashboard.isConnected():
+            self.controller_version = self._dashboard.polyscopeVersion()
+        self._faulted = False
+        self._stuck_call = None
+        self._last_t, self._last_t_wall = self._r.getTimestamp(), time.monotonic()
+        self._check("connect")
+        if self.watchdog_hz > 0.0:
+            self._command("setWatchdog", self._c.setWatchdog, self.watchdog_hz)
+            self._keepalive_stop.clear()
+            self._keepalive = threading.Thread(target=self._keep_alive, name="ur-watchdog-kick",
+                                               daemon=True)
+            self._keepalive.start()
+
+    def close(self) -> None:
+        """End the control script (when the controller still answers) and disconnect."""
+        self._keepalive_stop.set()
+        if (self._c is not None and self._stuck_call is None and self._connected()
+                and self._stream_fresh()):
+            self._bounded("stopScript", self._c.stopScript)
+        self._teardown()
+        self.log.write("closed")
+
+    def _teardown(self) -> None:
+        self._keepalive_stop.set()
+        if self._keepalive is not None:
+            self._keepalive.join(2.0)
+            self._keepalive = None
+        if self._c is not None:
+            self._bounded("disconnect", self._c.disconnect, timeout_s=5.0)
+            self._c = None
+        if self._dashboard is not None:
+            if self._dashboard.isConnected():
+                self._dashboard.disconnect()
+            self._dashboard = None
+        if self._r is not None:
+            self._r.disconnect()
+            self._r = None
+
+    # -- reading ----------------------------------------------------------------------------
+    def _connected(self) -> bool:
+        return (self._r is not None and self._c is not None and self._r.isConnected()
+                and self._c.isConnected())
+
+    def _poll_stream(self) -> bool:
+        """True when a new sample arrived since the last poll (its timestamp changed)."""
+        t = self._r.getTimestamp()
+        if t == self._last_t:
+            return False
+        self._last_t, self._last_t_wall = t, time.monotonic()
+        return True
+
+    def _stream_age(self) -> float:
+        self._poll_stream()
+        return time.monotonic() - self._last_t_wall
+
+    def _stream_fresh(self) -> bool:
+        return self._r is not None and self._stream_age() < 0.5 * self.stall_timeout_s
+
+    def health(self) -> ArmHealth:
+        if self._r is None:
+            return ArmHealth(False, False, False, False, 0, "DISCONNECTED", 0, "UNKNOWN", 0,
+                             self.controller_version, math.inf, self._faulted)
+        bits = int(self._r.getSafetyStatusBits())
+        robot_mode, safety_mode = int(self._r.getRobotMode()), int(self._r.getSafetyMode())
+        return ArmHealth(
+            connected=self._connected(),
+            program_running=int(self._r.getRuntimeState()) == RUNTIME_PLAYING,
+            protective_stop=bool(bits & _BIT_PROTECTIVE),
+            emergency_stop=bool(bits & _BITS_EMERGENCY),
+            robot_mode=robot_mode, robot_mode_name=ROBOT_MODE_NAMES.get(robot_mode, "UNKNOWN"),
+            safety_mode=safety_mode,
+            safety_mode_name=SAFETY_MODE_NAMES.get(safety_mode, "UNKNOWN"),
+            safety_status_bits=bits, controller_version=self.controller_version,
+            stream_age_s=self._stream_age(), faulted=self._faulted)
+
+    def state(self) -> ArmState:
+        """The latest sample; raises ConnectionLost or StreamStalled when it is not current."""
+        self._require_connected()
+        if not self._connected():
+            raise ConnectionLost(f"the RTDE connection to {self.host} is down", self.health())
+        if self._stream_age() > self.stall_timeout_s:
+            raise StreamStalled(self._stall_message("state"), self.health())
+        return self._read_state()
+
+    def _read_state(self) -> ArmState:
+        r = self._r
+        # The getters read one variable each; retry when a new sample lands in between.
+        for _ in range(3):
+            t = r.getTimestamp()
+            q, qd = np.array(r.getActualQ()), np.array(r.getActualQd())
+            pose, wrench = np.array(r.getActualTCPPose()), np.array(r.getActualTCPForce())
+            if r.getTimestamp() == t:
+                break
+        return ArmState(t_s=float(t), q_rad=q, qd_rad_s=qd, X_BT=kin.pose_to_matrix(pose),
+                        tcp_pose=pose, wrench_N=wrench)
+
+    def _require_connected(self) -> None:
+        if self._r is None or self._c is None:
+            raise ConnectionLost("the driver is not connected: call connect() first")
+
+    # -- fault detection and stopping -------------------------------------------------------
+    def _stall_message(self, where: str) -> str:
+        return (f"RTDE stream stalled during {where}: the controller timestamp stayed at "
+                f"{self._last_t:.3f} s for {time.monotonic() - self._last_t_wall:.2f} s "
+                f"(limit {self.stall_timeout_s:g} s)")
+
+    def _diagnose(self, where: str) -> RobotFault | None:
+        """The fault the controller shows now, or None."""
+        if not self._connected():
+            return ConnectionLost(f"RTDE connection to {self.host} lost during {where} "
+                                  f"(receive connected={self._r.isConnected()}, control "
+                                  f"connected={self._c.isConnected()})")
+        if self._stream_age() > self.stall_timeout_s:
+            return StreamStalled(self._stall_message(where))
+        bits = int(self._r.getSafetyStatusBits())
+        safety_mode = int(self._r.getSafetyMode())
+        detail = (f"safety_mode {SAFETY_MODE_NAMES.get(safety_mode, safety_mode)}, "
+                  f"safety_status_bits 0x{bits:x}")
+        if bits & _BITS_EMERGENCY:
+            return EmergencyStop(f"emergency stop during {where} ({detail})")
+        if bits & _BIT_PROTECTIVE:
+            return ProtectiveStop(f"protective stop during {where} ({detail}); inspect the "
+                                  "cause, then unlock it on the pendant or dashboard")
+        if bits & (_BIT_SAFEGUARD | _BITS_FAULT):
+            return SafetyFault(f"safety stop during {where} ({detail})")
+        robot_mode = int(self._r.getRobotMode())
+        if robot_mode != ROBOT_MODE_RUNNING:
+            return RobotNotReady(f"robot mode is {ROBOT_MODE_NAMES.get(robot_mode, robot_mode)}"
+                                 f" during {where}, not RUNNING (power on and release the brakes)")
+        if int(self._r.getRuntimeState()) != RUNTIME_PLAYING:
+            return ProgramNotRunning(f"ur_rtde's control script is not running during {where} "
+                                     f"(runtime_state {int(self._r.getRuntimeState())}; stopped "
+                                     "by the watchdog, the pendant or a program error?)")
+        if self._stuck_call is not None:
+            return ConnectionLost(f"a previous controller call ({self._stuck_call}) never "
+                                  "returned; reconnect")
+        return None
+
+    def _check(self, where: str) -> None:
+        """Raise (after a best-effort stop) if the controller shows a fault."""
+        if self._faulted:
+            raise self._logged(CommandRejected(
+                f"{where}: the driver is faulted after an earlier error; close() and connect() "
+                "again once the cause is cleared"))
+        fault = self._diagnose(where)
+        if fault is not None:
+            self._fault(fault)
+
+    def _fault(self, fault: RobotFault):
+        """Stop kicking the watchdog, stop the arm as well as possible, then raise ``fault``."""
+        self._faulted = True
+        fault.health = self.health()
+        self.log.write("fault", type=type(fault).__name__, message=str(fault),
+                       activity=self._activity, health=fault.health.__dict__)
+        self._best_effort_stop()
+        raise fault
+
+    def _logged(self, fault: RobotFault) -> RobotFault:
+        self.log.write("fault", type=type(fault).__name__, message=str(fault))
+        return fault
+
+    def _best_effort_stop(self) -> bool:
+        """Stop whatever moves, without ever blocking for long. A waiting stop command is only
+        sent while the stream is fresh (otherwise ur_rtde would wait for an answer that cannot
+        come); in speed mode a zero speed, which does not wait, goes first."""
+        activity, ok = self._activity, False
+        if self._c is None or not self._connected():
+            self.log.write("stop_attempt", command=None, activity=activity,
+                           skipped="not connected; the controller watchdog stops the program")
+            return False
+        if activity == "speed":
+            with self._lock:
+                ok = bool(self._c.speedL([0.0] * 6, self.limits.stop_tcp_accel_m_s2, 0.0))
+            self.log.write("stop_attempt", command="speedL(0)", activity=activity, result=ok)
+        if self._stuck_call is not None or not self._stream_fresh():
+            self.log.write("stop_attempt", command=None, activity=activity,
+                           skipped="stream not fresh; the controller watchdog stops the program")
+            return ok
+        if activity == "speed":
+            name, fn, a = "speedStop", self._c.speedStop, self.limits.stop_tcp_accel_m_s2
+        elif activity == "joint":
+            name, fn, a = "stopJ", self._c.stopJ, self.limits.stop_joint_accel_rad_s2
+        else:
+            name, fn, a = "stopL", self._c.stopL, self.limits.stop_tcp_accel_m_s2
+        done, result = self._bounded(name, fn, a)
+        # stopJ/stopL return None; speedStop a bool.
+        ok = done and result is not False
+        self.log.write("stop_attempt", command=name, activity=activity, result=ok)
+        return ok
+
+    def stop(self) -> bool:
+        """Stop the arm now (best effort, never raises); True if the stop was acknowledged."""
+        if self._c is None:
+            return False
+        self.log.write("call", name="stop")
+        return self._best_effort_stop()
+
+    # -- calling ur_rtde --------------------------------------------------------------------
+    def _bounded(self, name: str, fn, *args, timeout_s: float | None = None):
+        """Run a ur_rtde call that waits for the controller in a helper thread; (finished,
+        result). A call that does not return in time is left behind and marks the driver
+        stuck."""
+        timeout_s = self.command_timeout_s if timeout_s is None else timeout_s
+        box = {}
+
+        def run():
+            try:
+                box["result"] = fn(*args)
+            except Exception as e:          # ur_rtde raises RuntimeError for lost state
+                box["error"] = e
+
+        with self._lock:
+            worker = threading.Thread(target=run, name=f"ur-{name}", daemon=True)
+            worker.start()
+            worker.join(timeout_s)
+        if worker.is_alive():
+            self._stuck_call = name
+            self.log.write("cmd", name=name, args=list(args), result=None,
+                           error=f"no return after {timeout_s:g} s")
+            return False, None
+        if "error" in box:
+            self.log.write("cmd", name=name, args=list(args), error=repr(box["error"]))
+            return True, False
+        self.log.write("cmd", name=name, args=list(args), result=box["result"])
+        return True, box["result"]
+
+    def _command(self, name: str, fn, *args) -> None:
+        """A waiting command that must succeed: a False or no answer becomes a fault."""
+        done, result = self._bounded(name, fn, *args)
+        if done and result is not False:
+            return
+        fault = self._diagnose(name)
+        if fault is None:
+            fault = (CommandRejected(f"{name}{tuple(args)} returned False") if done else
+                     ConnectionLost(f"{name} did not return within {self.command_timeout_s:g} s"))
+        self._fault(fault)
+
+    def _kick(self) -> None:
+        if self.watchdog_hz > 0.0 and not self._faulted:
+            with self._lock:
+                self._c.kickWatchdog()
+
+    def _keep_alive(self) -> None:
+        """Kick the watchdog between operations. Not during one: a kick writes command 0 into
+        the command register, and landing in the same controller cycle right after a speedL it
+        would replace that command before the script ever read it."""
+        period = 0.2 / self.watchdog_hz
+        while not self._keepalive_stop.wait(period):
+            with self._lock:
+                if self._activity is not None or self._faulted or self._stuck_call is not None:
+                    continue
+                try:
+                    self._c.kickWatchdog()
+                except RuntimeError:
+                    continue
+
+    def _next_sample(self, where: str) -> float:
+        """Wait for the next RTDE sample (its controller time, s); faults if the stream stalls or
+        the connection drops."""
+        while True:
+            if not self._connected():
+                self._fault(ConnectionLost(f"RTDE connection to {self.host} lost during "
+                                           f"{where}"))
+            if self._poll_stream():
+                return self._last_t
+            if time.monotonic() - self._last_t_wall > self.stall_timeout_s:
+                self._fault(StreamStalled(self._stall_message(where)))
+            time.sleep(0.0005)
+
+    # -- moves ------------------------------------------------------------------------------
+    def move_joints(self, q_rad, speed_rad_s: float | None = None,
+                    accel_rad_s2: float | None = None, timeout_s: float | None = None
+                    ) -> MoveResult:
+        """Move to joint angles q_rad (6,) in joint space (``moveJ``), the leading axis at
+        speed_rad_s / accel_rad_s2 (clamped to the limits); returns when the arm is there."""
+        q = np.asarray(q_rad, dtype=float).reshape(-1)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q_rad must be 6 finite joint angles, got {q_rad!r}")
+        if np.any(np.abs(q) > kin.JOINT_POSITION_LIMIT_RAD):
+            raise ValueError("q_rad is outside the UR5's ±2π joint range")
+        lim = self.limits
+        v = _clamp(speed_rad_s, lim.joint_speed_rad_s, lim.joint_speed_rad_s, "speed_rad_s")
+        a = _clamp(accel_rad_s2, lim.joint_accel_rad_s2, lim.joint_accel_rad_s2, "accel_rad_s2")
+        self.log.write("call", name="move_joints", q_rad=q, speed_rad_s=v, accel_rad_s2=a)
+        self._require_connected()
+        self._check("move_joints")
+        distance = float(np.max(np.abs(q - np.array(self._r.getActualQ()))))
+
+        def error():
+            return float(np.max(np.abs(np.array(self._r.getActualQ()) - q)))
+
+        return self._move("joint", "moveJ", self._c.moveJ, q.tolist(), v, a,
+                          _move_time(distance, v, a), timeout_s, error, lim.joint_tolerance_rad)
+
+    def move_linear(self, pose, speed_m_s: float | None = None, accel_m_s2: float | None = None,
+                    timeout_s: float | None = None) -> MoveResult:
+        """Move the TCP in a straight line (``moveL``) to ``pose``: a 4×4 X_BT or UR's
+        [x, y, z, rx, ry, rz] in B, at speed_m_s / accel_m_s2 (clamped to the limits)."""
+        P = np.asarray(pose, dtype=float)
+        target = kin.matrix_to_pose(P) if P.shape == (4, 4) else P.reshape(-1)
+        if target.shape != (6,) or not np.all(np.isfinite(target)):
+            raise ValueError(f"pose must be a 4×4 transform or 6 finite numbers, got {pose!r}")
+        lim = self.limits
+        v = _clamp(speed_m_s, lim.tcp_speed_m_s, lim.tcp_speed_m_s, "speed_m_s")
+        a = _clamp(accel_m_s2, lim.tcp_accel_m_s2, lim.tcp_accel_m_s2, "accel_m_s2")
+        self.log.write("call", name="move_linear", pose=target, speed_m_s=v, accel_m_s2=a)
+        self._require_connected()
+        self._check("move_linear")
+        X_goal = kin.pose_to_matrix(target)
+        X_now = kin.pose_to_matrix(self._r.getActualTCPPose())
+        e0 = kin.pose_error(X_goal, X_now)
+        distance = max(float(np.linalg.norm(e0[:3])), 0.1 * float(np.linalg.norm(e0[3:])))
+
+        def error():
+            e = kin.pose_error(X_goal, kin.pose_to_matrix(self._r.getActualTCPPose()))
+            # Scaled so that the rotation tolerance weighs as much as the position tolerance.
+            return max(float(np.linalg.norm(e[:3])),
+                       float(np.linalg.norm(e[3:])) * lim.position_tolerance_m
+                       / lim.rotation_tolerance_rad)
+
+        return self._move("linear", "moveL", self._c.moveL, target.tolist(), v, a,
+                          _move_time(distance, v, a), timeout_s, error, lim.position_tolerance_m)
+
+    def _move(self, activity, name, fn, target, v, a, planned_s, timeout_s, error, tolerance):
+        started = time.monotonic()
+        self._activity = activity
+        try:
+            self._command(name, fn, target, v, a, True)
+            deadline = started + (timeout_s if timeout_s is not None else 2.0 * planned_s + 3.0)
+            seen_running = False
+            while True:
+                self._next_sample(name)
+                self._kick()
+                self._check(name)
+                running = self._c.getAsyncOperationProgress() >= 0
+                seen_running |= running
+                if not running and (seen_running or error() <= tolerance):
+                    break
+                if time.monotonic() > deadline:
+                    self._fault(MotionIncomplete(
+                        f"{name} did not finish within {deadline - started:.1f} s "
+                        f"(error {error():.2e})"))
+            remaining = error()
+            if remaining > tolerance:
+                self._fault(MotionIncomplete(f"{name} ended {remaining:.2e} from its target "
+                                             f"(tolerance {tolerance:g})"))
+        finally:
+            self._activity = None
+        s = self._read_state()
+        result = MoveResult(q_rad=s.q_rad, X_BT=s.X_BT, error=remaining,
+                            duration_s=time.monotonic() - started)
+        self.log.write("result", name=name, error=remaining, duration_s=result.duration_s,
+                       q_rad=s.q_rad, tcp_pose=s.tcp_pose)
+        return result
+
+    # -- the guarded press ------------------------------------------------------------------
+    def guarded_press(self, direction, speed_m_s: float, threshold_N: float, force_cap_N: float,
+                      travel_limit_m: float, timeout_s: float, tare: bool = True,
+                      filter_samples: int = 3, tare_s: float = 0.1) -> PressResult:
+        """Move the TCP along ``direction`` (3,, in B; normalised) at ``speed_m_s`` (``speedL``,
+        client-side) until the press force — the tared force along −direction, averaged over
+        ``filter_samples`` samples — reaches ``threshold_N`` (reason ``contact``), the unfiltered
+        tared force magnitude reaches ``force_cap_N`` (``force_cap``), the TCP has gone
+        ``travel_limit_m`` (``travel_limit``) or ``timeout_s`` has passed (``timeout``); then
+        stop. ``tare``: at standstill, zero the e-Series sensor and average the force over
+        ``tare_s`` first. Faults raise; the four endings do not."""
+        u = np.asarray(direction, dtype=float).reshape(-1)
+        if u.shape != (3,) or not np.all(np.isfinite(u)) or np.linalg.norm(u) < 1e-9:
+            raise ValueError(f"direction must be a non-zero 3-vector, got {direction!r}")
+        u = u / np.linalg.norm(u)
+        lim = self.limits
+        speed = _clamp(speed_m_s, speed_m_s, lim.press_speed_max_m_s, "speed_m_s")
+        cap = _clamp(force_cap_N, force_cap_N, lim.force_cap_max_N, "force_cap_N")
+        travel = _clamp(travel_limit_m, travel_limit_m, lim.press_travel_max_m, "travel_limit_m")
+        threshold = _clamp(threshold_N, threshold_N, cap, "threshold_N")
+        timeout = _clamp(timeout_s, timeout_s, math.inf, "timeout_s")
+        if threshold >= cap:
+            raise ValueError(f"threshold_N ({threshold_N}) must be below force_cap_N ({cap})")
+        if int(filter_samples) < 1:
+            raise ValueError("filter_samples must be at least 1")
+        self.log.write("call", name="guarded_press", direction=u, speed_m_s=speed,
+                       threshold_N=threshold, force_cap_N=cap, travel_limit_m=travel,
+                       timeout_s=timeout, tare=tare, filter_samples=filter_samples)
+        self._require_connected()
+        self._check("guarded_press")
+        self._activity = "speed"
+        try:
+            return self._press(u, speed, threshold, cap, travel, timeout, tare,
+                               int(filter_samples), tare_s)
+        finally:
+            self._activity = None
+
+    def _wait_standstill(self, where: str, timeout_s: float = 2.0) -> None:
+        deadline = time.monotonic() + timeout_s
+        still = 0
+        while still < 3:
+            self._next_sample(where)
+            self._kick()
+            still = still + 1 if np.max(np.abs(self._r.getActualQd())) < 1e-3 else 0
+            if time.monotonic() > deadline:
+                self._fault(CommandRejected(f"{where}: the arm is not at standstill"))
+
+    def _tare(self, tare_s: float) -> np.ndarray:
+        self._wait_standstill("guarded_press tare")
+        if self.controller == "e-series":
+            self._command("zeroFtSensor", self._c.zeroFtSensor)
+        n = max(5, int(round(tare_s * (self.frequency_hz or (500.0 if self.controller ==
+                                                               "e-series" else 125.0)))))
+        forces = []
+        while len(forces) < n:
+            self._next_sample("guarded_press tare")
+            self._kick()
+            forces.append(self._r.getActualTCPForce()[:3])
+        return np.mean(forces, axis=0)
+
+    def _press(self, u, speed, threshold, cap, travel_limit, timeout, tare, filter_samples,
+               tare_s) -> PressResult:
+        tare_N = self._tare(tare_s) if tare else np.zeros(3)
+        self._check("guarded_press")
+        start = self._read_state()
+        p0 = start.X_BT[:3, 3]
+        window = deque(maxlen=filter_samples)
+        peak, samples = 0.0, 0
+        twist = np.concatenate([u * speed, np.zeros(3)]).tolist()
+        with self._lock:
+            ok = bool(self._c.speedL(twist, self.limits.press_accel_m_s2, 0.0))
+        self.log.write("cmd", name="speedL", args=[twist, self.limits.press_accel_m_s2, 0.0],
+                       result=ok)
+        if not ok:
+            self._fault(self._diagnose("guarded_press speedL")
+                        or CommandRejected("speedL returned False"))
+        started = time.monotonic()
+        while True:
+            self._next_sample("guarded_press")
+            self._kick()
+            # Sent after the kick, so the command register ends each cycle holding the speed
+            # command (the kick's command 0 alone would not stop it, but must not replace the
+            # first speedL before the script has read it).
+            with self._lock:
+                self._c.speedL(twist, self.limits.press_accel_m_s2, 0.0)
+            self._check("guarded_press")
+            s = self._read_state()
+            samples += 1
+            force = s.wrench_N[:3] - tare_N
+            window.append(-float(force @ u))
+            press_force = sum(window) / len(window)
+            magnitude = float(np.linalg.norm(force))
+            peak = max(peak, magnitude)
+            moved = float((s.X_BT[:3, 3] - p0) @ u)
+            if magnitude >= cap:
+                reason = FORCE_CAP
+            elif len(window) == filter_samples and press_force >= threshold:
+                reason = CONTACT
+            elif moved >= travel_limit:
+                reason = TRAVEL_LIMIT
+            elif time.monotonic() - started >= timeout:
+                reason = TIMEOUT
+            else:
+                continue
+            break
+        stopped = self._best_effort_stop()
+        if not stopped:
+            self._fault(self._diagnose("guarded_press stop")
+                        or CommandRejected("speedStop after the press was not acknowledged"))
+        self._wait_standstill("guarded_press stop")
+        final = self._read_state()
+        result = PressResult(
+            reason=reason, press_force_N=press_force, peak_force_N=peak, travel_m=moved,
+            X_BT_latch=s.X_BT, X_BT_final=final.X_BT, q_latch_rad=s.q_rad,
+            q_final_rad=final.q_rad, t_latch_s=s.t_s, duration_s=time.monotonic() - started,
+            samples=samples, tare_N=tare_N, direction=u)
+        self.log.write("result", name="guarded_press", reason=reason, press_force_N=press_force,
+                       peak_force_N=peak, travel_m=moved, t_latch_s=s.t_s,
+                       tcp_pose_latch=s.tcp_pose, tcp_pose_final=final.tcp_pose,
+                       samples=samples, tare_N=tare_N)
+        return result
+
+
+def _move_time(distance: float, v: float, a: float) -> float:
+    """Duration (s) of a rest-to-rest trapezoidal move over distance at speed v, acceleration a."""
+    if distance <= 0.0:
+        return 0.0
+    if v * v / a > distance:
+        return 2.0 * math.sqrt(distance / a)
+    return distance / v + v / a
+
+
+__all__ = [
+    "ArmDriver", "RtdeUr5Driver", "DriverLimits", "ArmHealth", "ArmState", "MoveResult",
+    "PressResult", "JsonLinesLog", "HostNotAllowed", "RobotFault", "ConnectionLost",
+    "StreamStalled", "ProtectiveStop", "EmergencyStop", "SafetyFault", "RobotNotReady",
+    "ProgramNotRunning", "CommandRejected", "MotionIncomplete", "CONTACT", "FORCE_CAP",
+    "TRAVEL_LIMIT", "TIMEOUT", "PRESS_REASONS",
+]

@@ -1,0 +1,93 @@
+"""The real-sensor ports, driven without hardware: the GelSight webcam through cv2.VideoCapture
+on a video file, the RealSense system on a stand-in camera object."""
+
+import sys
+
+import cv2
+import numpy as np
+import pytest
+
+from hw_ur5_rtde.gelsight_webcam import (GelSightWebcam, GelSightWebcamSystem, WebcamError,
+                                         WebcamSettings)
+from hw_ur5_rtde.realsense import (RealSenseError, RealSenseSettings, RealSenseSystem,
+                                   _import_pyrealsense2)
+
+
+def _video(path, frames):
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 30,
+                             (frames[0].shape[1], frames[0].shape[0]))
+    for frame in frames:
+        writer.write(cv2.cvtColor(frame, cv2.COLOR_RGB2BGR))
+    writer.release()
+
+
+def test_webcam_averages_frames_and_measures_change_from_the_reference(tmp_path):
+    flat = np.full((480, 640, 3), 120, np.uint8)
+    pressed = flat.copy()
+    pressed[200:280, :, 0] = 220                       # a crack's shading
+    path = tmp_path / "gel.avi"
+    _video(path, [flat] * 8 + [pressed] * 6)
+    webcam = GelSightWebcam(WebcamSettings(device=str(path), average_frames=3, warmup_frames=2))
+    reference = webcam.take_reference()               # frames 3-5: flat
+    assert reference.shape == (480, 640, 3) and abs(float(reference.mean()) - 120) < 3
+    webcam.capture()                                   # frames 6-8: flat
+    frame = webcam.capture()                           # pressed
+    assert webcam.contact_fraction(reference) == 0.0
+    assert webcam.contact_fraction(frame) == pytest.approx(80 / 480, abs=0.02)
+    webcam.close()
+
+
+def test_webcam_errors_name_the_device(tmp_path):
+    with pytest.raises(WebcamError, match="nope.avi"):
+        GelSightWebcam(WebcamSettings(device=str(tmp_path / "nope.avi")))
+    with pytest.raises(ValueError, match="average_frames"):
+        WebcamSettings(average_frames=0)
+    path = tmp_path / "short.avi"
+    _video(path, [np.zeros((480, 640, 3), np.uint8)] * 3)
+    webcam = GelSightWebcam(WebcamSettings(device=str(path), average_frames=2, warmup_frames=1))
+    webcam.capture()
+    with pytest.raises(WebcamError, match="no frame"):
+        webcam.capture()
+
+
+def test_webcam_system_reads_in_events(tmp_path):
+    path = tmp_path / "gel.avi"
+    frames = [np.full((480, 640, 3), 60 + 10 * k, np.uint8) for k in range(12)]
+    _video(path, frames)
+    system = GelSightWebcamSystem(GelSightWebcam(WebcamSettings(
+        device=str(path), average_frames=1, warmup_frames=0)), period_s=0.1)
+    from pydrake.systems.analysis import Simulator
+    simulator = Simulator(system)
+    simulator.Initialize()
+    context = simulator.get_context()
+    first = system.GetOutputPort("gelsight.image").Eval(context).copy()
+    simulator.AdvanceTo(0.25)
+    later = system.GetOutputPort("gelsight.image").Eval(context)
+    assert later.mean() > first.mean() + 15
+    assert system.GetOutputPort("gelsight.contact_fraction").Eval(context)[0] == 1.0
+
+
+def test_realsense_without_pyrealsense2_says_how_to_install(monkeypatch):
+    monkeypatch.setitem(sys.modules, "pyrealsense2", None)
+    with pytest.raises(RealSenseError, match="realsense"):
+        _import_pyrealsense2()
+
+
+def test_realsense_system_exports_station_images():
+    class StandIn:
+        settings = RealSenseSettings(width=64, height=48)
+
+        def capture(self):
+            depth = np.full((48, 64), 0.33, np.float32)
+            depth[0, 0] = np.nan
+            return np.full((48, 64, 3), 7, np.uint8), depth
+
+    system = RealSenseSystem(StandIn())
+    from pydrake.systems.analysis import Simulator
+    simulator = Simulator(system)
+    simulator.Initialize()
+    context = simulator.get_context()
+    rgb = system.GetOutputPort("camera.rgb_image").Eval(context).data
+    depth = system.GetOutputPort("camera.depth_image").Eval(context).data
+    assert rgb.shape == (48, 64, 4) and rgb[..., 0].max() == 7 and rgb[..., 3].min() == 255
+    assert np.isnan(depth[0, 0, 0]) and depth[1, 1, 0] == pytest.approx(0.33)
