@@ -225,8 +225,9 @@ class RtdeUr5:
     base_position_m: list[float] = _list(0.0, 0.0, 0.0)
     # The controller stops the program when commands pause longer than 1 / watchdog_hz.
     watchdog_hz: float = 2.0
-    # A streamed joint command farther than this from the measured joints stops the arm.
-    max_tracking_error_rad: float = 0.05
+    # A streamed joint command farther than this from the measured joints stops the arm (a
+    # servo lags its targets by a period or two: ~0.02 rad at full speed).
+    max_tracking_error_rad: float = 0.1
     # ``simulated``: the RGB-D camera and the GelSight are rendered by the simulation following
     # the real arm (hardware-in-the-loop); ``real``: a RealSense D435i and the GelSight webcam.
     sensors: str = "real"

@@ -13,9 +13,10 @@ Safety design:
   socket is opened.
 - Speeds and accelerations are clamped to ``DriverLimits``; a guarded press's force cap never
   exceeds ``DriverLimits.force_cap_max_N``.
-- The controller's RTDE watchdog is armed at connect (``watchdog_hz``) and kicked by the press and
-  move loops and, between them, by a keep-alive thread. After a fault the kicks stop, so the
-  controller stops the program (and the arm) even when the driver's own stop cannot get through.
+- The controller's RTDE watchdog is armed at connect (``watchdog_hz``) and fed by the press and
+  move loops, by every ``speed_joints`` call and, between operations, by a keep-alive thread.
+  After a fault it is no longer fed, so the controller stops the program (and the arm) even when
+  the driver's own stop cannot get through; so it does when a streaming caller goes silent.
 - ur_rtde fails silently (``False`` returns, stale state after a lost connection). Every ``False``
   and every safety condition is turned into a ``RobotFault`` subclass — ``ConnectionLost``,
   ``StreamStalled`` (timestamp not advancing), ``ProtectiveStop``, ``EmergencyStop``,
@@ -58,6 +59,10 @@ _BITS_EMERGENCY = (1 << 5) | (1 << 6) | (1 << 7)
 _BITS_FAULT = (1 << 8) | (1 << 9)
 
 CONTACT, FORCE_CAP, TRAVEL_LIMIT, TIMEOUT = "contact", "force_cap", "travel_limit", "timeout"
+# Streaming activities (the caller sends a command every control period).
+_STREAMS = ("joint_speed", "joint_servo")
+# A servo stream silent this long (s) has paused: the keep-alive feeds the watchdog again.
+_SERVO_PAUSE_S = 0.05
 PRESS_REASONS = (CONTACT, FORCE_CAP, TRAVEL_LIMIT, TIMEOUT)
 
 
@@ -241,6 +246,13 @@ class ArmDriver(ABC):
         ...
 
     @abstractmethod
+    def speed_joints(self, qd_rad_s, accel_rad_s2: float, time_s: float) -> None: ...
+
+    @abstractmethod
+    def servo_joints(self, q_rad, time_s: float, lookahead_s: float = 0.1,
+                     gain: float = 300.0) -> None: ...
+
+    @abstractmethod
     def stop(self) -> bool: ...
 
     def __enter__(self):
@@ -316,6 +328,8 @@ class RtdeUr5Driver(ArmDriver):
         self._last_t = -1.0
         self._last_t_wall = 0.0
         self._activity: str | None = None
+        self._last_servo_wall = 0.0
+        self._last_servo_q = np.zeros(6)
 
     # -- connection -------------------------------------------------------------------------
     def _check_host(self) -> None:
@@ -326,8 +340,11 @@ class RtdeUr5Driver(ArmDriver):
 
     def connect(self) -> None:
         """Open the receive and control interfaces (uploading ur_rtde's control script), check
-        they really stream, read the controller version and arm the watchdog."""
+        they really stream, read the controller version and arm the watchdog. On a connected
+        driver (after a fault, say) it closes first: a fresh session."""
         self._check_host()
+        if self._r is not None or self._c is not None:
+            self.close()
         import dashboard_client
         import rtde_control
         import rtde_receive
@@ -369,6 +386,11 @@ class RtdeUr5Driver(ArmDriver):
         self._faulted = False
         self._stuck_call = None
         self._last_t, self._last_t_wall = self._r.getTimestamp(), time.monotonic()
+        # The receive stream's runtime_state lags the control script's start by a few samples
+        # (more on a loaded machine): give it a bounded wait before judging health.
+        deadline = time.monotonic() + 2.0 * self.stall_timeout_s
+        while int(self._r.getRuntimeState()) != RUNTIME_PLAYING and time.monotonic() < deadline:
+            time.sleep(0.01)
         self._check("connect")
         if self.watchdog_hz > 0.0:
             self._command("setWatchdog", self._c.setWatchdog, self.watchdog_hz)
@@ -528,7 +550,7 @@ class RtdeUr5Driver(ArmDriver):
     def _best_effort_stop(self) -> bool:
         """Stop whatever moves, without ever blocking for long. A waiting stop command is only
         sent while the stream is fresh (otherwise ur_rtde would wait for an answer that cannot
-        come); in speed mode a zero speed, which does not wait, goes first."""
+        come); in a speed mode a zero speed, which does not wait, goes first."""
         activity, ok = self._activity, False
         if self._c is None or not self._connected():
             self.log.write("stop_attempt", command=None, activity=activity,
@@ -538,12 +560,20 @@ class RtdeUr5Driver(ArmDriver):
             with self._lock:
                 ok = bool(self._c.speedL([0.0] * 6, self.limits.stop_tcp_accel_m_s2, 0.0))
             self.log.write("stop_attempt", command="speedL(0)", activity=activity, result=ok)
+        elif activity == "joint_speed":
+            with self._lock:
+                ok = bool(self._c.speedJ([0.0] * 6, self.limits.stop_joint_accel_rad_s2, 0.0))
+            self.log.write("stop_attempt", command="speedJ(0)", activity=activity, result=ok)
         if self._stuck_call is not None or not self._stream_fresh():
             self.log.write("stop_attempt", command=None, activity=activity,
                            skipped="stream not fresh; the controller watchdog stops the program")
             return ok
         if activity == "speed":
             name, fn, a = "speedStop", self._c.speedStop, self.limits.stop_tcp_accel_m_s2
+        elif activity == "joint_speed":
+            name, fn, a = "speedStop", self._c.speedStop, self.limits.stop_joint_accel_rad_s2
+        elif activity == "joint_servo":
+            name, fn, a = "servoStop", self._c.servoStop, self.limits.stop_joint_accel_rad_s2
         elif activity == "joint":
             name, fn, a = "stopJ", self._c.stopJ, self.limits.stop_joint_accel_rad_s2
         else:
@@ -555,11 +585,25 @@ class RtdeUr5Driver(ArmDriver):
         return ok
 
     def stop(self) -> bool:
-        """Stop the arm now (best effort, never raises); True if the stop was acknowledged."""
+        """Stop the arm now (best effort, never raises; ends ``speed_joints`` streaming); True
+        if the stop was acknowledged."""
         if self._c is None:
             return False
         self.log.write("call", name="stop")
-        return self._best_effort_stop()
+        try:
+            return self._best_effort_stop()
+        finally:
+            if self._activity in _STREAMS:
+                self._activity = None
+
+    def _end_streaming(self) -> None:
+        """Before another operation: a ``speed_joints``/``servo_joints`` stream must come to rest
+        first."""
+        if self._activity in _STREAMS:
+            if not self.stop():
+                self._fault(self._diagnose("ending speed_joints")
+                            or CommandRejected("speedStop after speed_joints was not "
+                                               "acknowledged"))
 
     # -- calling ur_rtde --------------------------------------------------------------------
     def _bounded(self, name: str, fn, *args, timeout_s: float | None = None):
@@ -613,7 +657,12 @@ class RtdeUr5Driver(ArmDriver):
         period = 0.2 / self.watchdog_hz
         while not self._keepalive_stop.wait(period):
             with self._lock:
-                if self._activity is not None or self._faulted or self._stuck_call is not None:
+                # A servo stream that paused (the caller is busy) holds its last target: feeding
+                # the watchdog then cannot replace a command the script has not read.
+                paused_servo = (self._activity == "joint_servo" and
+                                time.monotonic() - self._last_servo_wall > _SERVO_PAUSE_S)
+                if ((self._activity is not None and not paused_servo) or self._faulted
+                        or self._stuck_call is not None):
                     continue
                 try:
                     self._c.kickWatchdog()
@@ -649,6 +698,7 @@ class RtdeUr5Driver(ArmDriver):
         a = _clamp(accel_rad_s2, lim.joint_accel_rad_s2, lim.joint_accel_rad_s2, "accel_rad_s2")
         self.log.write("call", name="move_joints", q_rad=q, speed_rad_s=v, accel_rad_s2=a)
         self._require_connected()
+        self._end_streaming()
         self._check("move_joints")
         distance = float(np.max(np.abs(q - np.array(self._r.getActualQ()))))
 
@@ -671,6 +721,7 @@ class RtdeUr5Driver(ArmDriver):
         a = _clamp(accel_m_s2, lim.tcp_accel_m_s2, lim.tcp_accel_m_s2, "accel_m_s2")
         self.log.write("call", name="move_linear", pose=target, speed_m_s=v, accel_m_s2=a)
         self._require_connected()
+        self._end_streaming()
         self._check("move_linear")
         X_goal = kin.pose_to_matrix(target)
         X_now = kin.pose_to_matrix(self._r.getActualTCPPose())
@@ -719,6 +770,79 @@ class RtdeUr5Driver(ArmDriver):
                        q_rad=s.q_rad, tcp_pose=s.tcp_pose)
         return result
 
+    # -- streaming --------------------------------------------------------------------------
+    def speed_joints(self, qd_rad_s, accel_rad_s2: float, time_s: float) -> None:
+        """Stream a joint velocity (``speedJ``; rad/s, leading-axis acceleration rad/s², held for
+        ``time_s`` s): call it every control period. The velocity is scaled down as a whole (its
+        direction kept) to the joint speed limit. Each call feeds the watchdog; when the calls
+        stop, the controller stops the program. ``stop()`` ends the stream. Does not wait for a
+        sample; faults raise after a stop."""
+        qd = np.asarray(qd_rad_s, dtype=float).reshape(-1)
+        if qd.shape != (6,) or not np.all(np.isfinite(qd)):
+            raise ValueError(f"qd_rad_s must be 6 finite joint speeds, got {qd_rad_s!r}")
+        lim = self.limits
+        peak = float(np.max(np.abs(qd)))
+        if peak > lim.joint_speed_rad_s:
+            qd = qd * (lim.joint_speed_rad_s / peak)
+        a = _clamp(accel_rad_s2, lim.joint_accel_rad_s2, lim.joint_accel_rad_s2, "accel_rad_s2")
+        t = float(time_s)
+        if not (math.isfinite(t) and t >= 0.0):
+            raise ValueError(f"time_s must be ≥ 0, got {time_s!r}")
+        self._require_connected()
+        if self._activity != "joint_speed":
+            self.log.write("call", name="speed_joints", qd_rad_s=qd, accel_rad_s2=a, time_s=t)
+            self._check("speed_joints")
+            # The keep-alive pauses while streaming (its kicks could replace a speedJ unread).
+            self._activity = "joint_speed"
+        else:
+            self._check("speed_joints")
+        with self._lock:
+            ok = bool(self._c.speedJ(qd.tolist(), a, t))
+        if not ok:
+            self._fault(self._diagnose("speed_joints")
+                        or CommandRejected(f"speedJ({qd.tolist()}, {a}, {t}) returned False"))
+
+    def servo_joints(self, q_rad, time_s: float, lookahead_s: float = 0.1,
+                     gain: float = 300.0) -> None:
+        """Stream a joint target (``servoJ``; rad) to be reached in ``time_s`` s, with UR's
+        ``lookahead_s`` (0.03–0.2 s) and ``gain`` (100–2000): call it every control period. A
+        target farther from the previous one (the first: from the arm) than the joint speed limit
+        covers in 2 × ``time_s`` is refused after a stop (``CommandRejected``).
+        When the calls pause, the arm holds the last target and the keep-alive feeds the
+        watchdog again; ``stop()`` ends the stream (``servoStop``)."""
+        q = np.asarray(q_rad, dtype=float).reshape(-1)
+        if q.shape != (6,) or not np.all(np.isfinite(q)):
+            raise ValueError(f"q_rad must be 6 finite joint angles, got {q_rad!r}")
+        t = float(time_s)
+        if not (math.isfinite(t) and t > 0.0):
+            raise ValueError(f"time_s must be > 0, got {time_s!r}")
+        if not (0.03 <= lookahead_s <= 0.2 and 100.0 <= gain <= 2000.0):
+            raise ValueError(f"lookahead_s must be in [0.03, 0.2] and gain in [100, 2000], got "
+                             f"{lookahead_s}, {gain}")
+        self._require_connected()
+        if self._activity != "joint_servo":
+            self.log.write("call", name="servo_joints", q_rad=q, time_s=t,
+                           lookahead_s=lookahead_s, gain=gain)
+        self._check("servo_joints")
+        # A stream's first target is measured from the arm, later ones from the last target
+        # (a servo lags its targets by a period or two).
+        previous = (self._last_servo_q if self._activity == "joint_servo"
+                    else np.asarray(self._r.getActualQ()))
+        step = float(np.max(np.abs(q - previous)))
+        reach = self.limits.joint_speed_rad_s * 2.0 * t
+        if step > reach:
+            self._fault(CommandRejected(
+                f"servo_joints: target {step:.4f} rad from the last, more than the "
+                f"{reach:.4f} rad the joint speed limit covers in 2 × {t} s"))
+        self._activity = "joint_servo"
+        self._last_servo_q = q
+        with self._lock:
+            ok = bool(self._c.servoJ(q.tolist(), 0.0, 0.0, t, lookahead_s, gain))
+            self._last_servo_wall = time.monotonic()
+        if not ok:
+            self._fault(self._diagnose("servo_joints")
+                        or CommandRejected(f"servoJ({q.tolist()}, t={t}) returned False"))
+
     # -- the guarded press ------------------------------------------------------------------
     def guarded_press(self, direction, speed_m_s: float, threshold_N: float, force_cap_N: float,
                       travel_limit_m: float, timeout_s: float, tare: bool = True,
@@ -748,6 +872,7 @@ class RtdeUr5Driver(ArmDriver):
                        threshold_N=threshold, force_cap_N=cap, travel_limit_m=travel,
                        timeout_s=timeout, tare=tare, filter_samples=filter_samples)
         self._require_connected()
+        self._end_streaming()
         self._check("guarded_press")
         self._activity = "speed"
         try:

@@ -19,6 +19,7 @@ DH_D_M = np.array([0.089159, 0.0, 0.0, 0.10915, 0.09465, 0.0823])
 DH_A_M = np.array([0.0, -0.425, -0.39225, 0.0, 0.0, 0.0])
 DH_ALPHA_RAD = np.array([np.pi / 2, 0.0, 0.0, np.pi / 2, -np.pi / 2, 0.0])
 _CA, _SA = np.cos(DH_ALPHA_RAD), np.sin(DH_ALPHA_RAD)
+_YZX, _ZXY = np.array([1, 2, 0]), np.array([2, 0, 1])
 
 # The UR5's joint speed limit (180°/s on every joint) and position range (±2π).
 JOINT_SPEED_LIMIT_RAD_S = np.pi
@@ -71,18 +72,16 @@ def matrix_to_pose(X: np.ndarray) -> np.ndarray:
 def dh_frames(q: np.ndarray) -> list[np.ndarray]:
     """Poses X_Bi (4×4) of DH frames 0..6 in B for joint angles q (rad); frame 0 is B itself."""
     q = np.asarray(q, dtype=float).reshape(6)
+    ct, st = np.cos(q), np.sin(q)
+    # All six link transforms Rz(θ) Tz(d) Tx(a) Rx(α) at once (the emulator needs this at 500 Hz).
+    A = np.zeros((6, 4, 4))
+    A[:, 0, 0], A[:, 0, 1], A[:, 0, 2], A[:, 0, 3] = ct, -st * _CA, st * _SA, DH_A_M * ct
+    A[:, 1, 0], A[:, 1, 1], A[:, 1, 2], A[:, 1, 3] = st, ct * _CA, -ct * _SA, DH_A_M * st
+    A[:, 2, 1], A[:, 2, 2], A[:, 2, 3] = _SA, _CA, DH_D_M
+    A[:, 3, 3] = 1.0
     frames = [np.eye(4)]
-    X = np.eye(4)
     for i in range(6):
-        ct, st = np.cos(q[i]), np.sin(q[i])
-        A = np.array([
-            [ct, -st * _CA[i], st * _SA[i], DH_A_M[i] * ct],
-            [st, ct * _CA[i], -ct * _SA[i], DH_A_M[i] * st],
-            [0.0, _SA[i], _CA[i], DH_D_M[i]],
-            [0.0, 0.0, 0.0, 1.0],
-        ])
-        X = X @ A
-        frames.append(X)
+        frames.append(frames[-1] @ A[i])
     return frames
 
 
@@ -92,18 +91,25 @@ def forward_kinematics(q: np.ndarray, X_ET: np.ndarray | None = None) -> np.ndar
     return X_BE if X_ET is None else X_BE @ X_ET
 
 
+def jacobian_from_frames(frames: list[np.ndarray], p_BT: np.ndarray) -> np.ndarray:
+    """Geometric Jacobian (6×6) of the point p_BT (m, in B) given the DH frames of ``dh_frames``:
+    rows 0–2 map q̇ to the point's velocity (m/s), rows 3–5 to the angular velocity (rad/s),
+    both in B (UR's ``speedl`` twist). Joint i turns about z of DH frame i."""
+    F = np.array(frames[:6])
+    Z = F[:, :3, 2]
+    D = p_BT - F[:, :3, 3]
+    J = np.empty((6, 6))
+    # Row-wise z × d, written out: np.cross costs ~50 µs a call, too much at 500 Hz.
+    J[:3] = (Z[:, _YZX] * D[:, _ZXY] - Z[:, _ZXY] * D[:, _YZX]).T
+    J[3:] = Z.T
+    return J
+
+
 def jacobian(q: np.ndarray, X_ET: np.ndarray | None = None) -> np.ndarray:
-    """Geometric Jacobian (6×6) of the TCP in B: rows 0–2 map q̇ to the TCP point's velocity
-    (m/s), rows 3–5 to the angular velocity (rad/s), both expressed in B (UR's ``speedl`` twist)."""
+    """Geometric Jacobian (6×6) of the TCP in B (see ``jacobian_from_frames``)."""
     frames = dh_frames(q)
     X_BT = frames[-1] if X_ET is None else frames[-1] @ X_ET
-    p_T = X_BT[:3, 3]
-    J = np.empty((6, 6))
-    for i in range(6):
-        z = frames[i][:3, 2]
-        J[:3, i] = np.cross(z, p_T - frames[i][:3, 3])
-        J[3:, i] = z
-    return J
+    return jacobian_from_frames(frames, X_BT[:3, 3])
 
 
 def pose_error(X_target: np.ndarray, X_actual: np.ndarray) -> np.ndarray:

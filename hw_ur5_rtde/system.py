@@ -12,14 +12,13 @@ port                        dir     what flows (units, frame)
 
 Hardware I/O happens only in events: an initialisation event reads the arm, and a periodic
 unrestricted update (the RTDE period) reads the latest sample, then streams the command as a
-joint *velocity* (``speedJ``): the feed-forward of the commanded path plus a proportional pull
-onto it, clamped to the scenario's speed limit. ``speedJ`` rather than ``servoJ`` because it
-degrades gracefully when the Diagram runs slower than real time — the arm waits instead of
-lunging at a stale target — and every UR controller generation implements it. A commanded q
-farther than ``max_tracking_error_rad`` from the measured one (a diagram starting somewhere the arm
-is not, or a stalled arm) stops the arm and raises ``TrackingError``; faults the driver reports
-(protective stop, lost connection, stalled stream, …) stop the arm and propagate out of the
-simulator, so the run folder's touches written so far are kept.
+joint *target* (``servoJ``, to be reached in one period). A target rather than a velocity
+(``speedJ``) because the controller repeats the last streamed command until the next: when the
+Diagram pauses (a segmentation, a slow render) a velocity would keep the arm moving, a target
+holds it. A commanded q farther than ``max_tracking_error_rad`` from the measured one (a Diagram
+starting somewhere the arm is not, or a stalled arm) stops the arm and raises ``TrackingError``;
+faults the driver reports (protective stop, lost connection, stalled stream, …) stop the arm and
+propagate out of the simulator, so the run folder's touches written so far are kept.
 """
 
 from __future__ import annotations
@@ -36,28 +35,22 @@ class TrackingError(RuntimeError):
 
 @dataclass(frozen=True)
 class StreamingLimits:
-    """Joint speed and acceleration bounds (rad/s, rad/s², per joint), the proportional gain
-    onto the commanded path (1/s) and the largest command-to-measurement gap tolerated (rad)."""
+    """The largest command-to-measurement gap tolerated (rad), and servoJ's lookahead time (s)
+    and gain (UR's ranges 0.03–0.2 s, 100–2000)."""
 
-    max_velocity_rad_s: tuple[float, ...] = (1.0,) * 6
-    max_acceleration_rad_s2: tuple[float, ...] = (2.0,) * 6
-    gain_per_s: float = 5.0
-    max_tracking_error_rad: float = 0.05
+    max_tracking_error_rad: float = 0.1
+    lookahead_s: float = 0.1
+    gain: float = 300.0
 
 
-def joint_velocity_command(q_cmd: np.ndarray, q_cmd_previous: np.ndarray, q_measured: np.ndarray,
-                           period_s: float, limits: StreamingLimits) -> np.ndarray:
-    """The speedJ velocity (rad/s) that follows a streamed position command: feed-forward of
-    the command's own motion plus ``gain_per_s`` × the gap, each joint clamped to its limit."""
-    gap = np.asarray(q_cmd) - np.asarray(q_measured)
-    if np.max(np.abs(gap)) > limits.max_tracking_error_rad:
+def check_tracking(q_cmd: np.ndarray, q_measured: np.ndarray, max_error_rad: float) -> None:
+    """Raise ``TrackingError`` naming the joint when the command is too far from the arm."""
+    gap = np.asarray(q_cmd, float) - np.asarray(q_measured, float)
+    if np.max(np.abs(gap)) > max_error_rad:
         joint = int(np.argmax(np.abs(gap)))
         raise TrackingError(f"ur5.position: joint {joint} commanded {q_cmd[joint]:.4f} rad, "
                             f"measured {q_measured[joint]:.4f} rad (gap {gap[joint]:+.4f} rad > "
-                            f"max_tracking_error_rad {limits.max_tracking_error_rad})")
-    feed_forward = (np.asarray(q_cmd) - np.asarray(q_cmd_previous)) / period_s
-    limit = np.asarray(limits.max_velocity_rad_s, float)
-    return np.clip(feed_forward + limits.gain_per_s * gap, -limit, limit)
+                            f"max_tracking_error_rad {max_error_rad})")
 
 
 def wrench_W_from_base(wrench_B: np.ndarray, R_WB: np.ndarray) -> np.ndarray:
@@ -78,8 +71,8 @@ class RtdeUr5System(LeafSystem):
         self._limits = limits
         self._R_WB = np.asarray(R_WB, float)
         self._command = self.DeclareVectorInputPort("ur5.position", 6)
-        # [q (6), v (6), τ f (6), previous command (6)]
-        self._sample = self.DeclareDiscreteState(24)
+        # [q (6), v (6), τ f (6)]
+        self._sample = self.DeclareDiscreteState(18)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialise)
         self.DeclarePeriodicUnrestrictedUpdateEvent(self._period_s, 0.0, self._step)
         self.DeclareVectorOutputPort("ur5.state_estimated", 12, self._calc_state,
@@ -87,28 +80,26 @@ class RtdeUr5System(LeafSystem):
         self.DeclareVectorOutputPort("ur5.wrench_measured", 6, self._calc_wrench,
                                      {self.xd_ticket()})
 
-    def _measure(self, previous_command: np.ndarray) -> np.ndarray:
+    def _measure(self) -> np.ndarray:
         sample = self._driver.state()
         return np.concatenate([sample.q_rad, sample.qd_rad_s,
-                               wrench_W_from_base(sample.wrench_N, self._R_WB), previous_command])
+                               wrench_W_from_base(sample.wrench_N, self._R_WB)])
 
     def _initialise(self, context, state) -> EventStatus:
-        q = np.asarray(self._driver.state().q_rad, float)
-        state.get_mutable_discrete_state(self._sample).set_value(self._measure(q))
+        state.get_mutable_discrete_state(self._sample).set_value(self._measure())
         return EventStatus.Succeeded()
 
     def _step(self, context, state) -> EventStatus:
-        previous = context.get_discrete_state(self._sample).get_value()
-        q_cmd = self._command.Eval(context) if self._command.HasValue(context) else previous[18:]
-        measured = self._measure(q_cmd)
-        try:
-            velocity = joint_velocity_command(q_cmd, previous[18:], measured[:6],
-                                              self._period_s, self._limits)
-        except TrackingError:
-            self._driver.stop()
-            raise
-        self._driver.speed_joints(velocity, float(np.max(self._limits.max_acceleration_rad_s2)),
-                                  self._period_s)
+        measured = self._measure()
+        if self._command.HasValue(context):
+            q_cmd = np.asarray(self._command.Eval(context), float)
+            try:
+                check_tracking(q_cmd, measured[:6], self._limits.max_tracking_error_rad)
+            except TrackingError:
+                self._driver.stop()
+                raise
+            self._driver.servo_joints(q_cmd, self._period_s, self._limits.lookahead_s,
+                                      self._limits.gain)
         state.get_mutable_discrete_state(self._sample).set_value(measured)
         return EventStatus.Succeeded()
 

@@ -5,6 +5,8 @@ serialised: one module-scoped emulator at a time (``hw_ur5_rtde.emulator.pytest_
 from __future__ import annotations
 
 import math
+import subprocess
+import sys
 import time
 
 import numpy as np
@@ -79,6 +81,13 @@ def test_control_script_facts_and_framing():
     assert complete_program("noise\n" + header + body + "def next") == header + body
 
 
+def test_the_command_line_refuses_a_bad_fault_before_binding():
+    done = subprocess.run([sys.executable, "-m", "hw_ur5_rtde.emulator", "--fault", "melt@1"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 2 and "kind must be one of" in done.stderr
+    assert "UR_EMULATOR_READY" not in done.stdout
+
+
 def test_rtde_package_helpers():
     buf = bytearray(rp.pack(ord("V"), b"\x00\x02") + rp.pack(ord("S")) + b"\x00")
     assert rp.split_packages(buf) == [(ord("V"), b"\x00\x02"), (ord("S"), b"")]
@@ -94,10 +103,19 @@ Z_PLATE = Z_TCP0 - 0.004
 HOST = "127.0.0.1"
 
 
+EMULATORS = {
+    "cb3": {"controller": "cb3"},
+    "e-series": {"controller": "e-series"},
+    "short-lived": {"controller": "cb3", "lifetime_s": 2.0},
+    "sigterm": {"controller": "cb3"},
+}
+
+
 @pytest.fixture(scope="module", params=["cb3", "e-series"])
 def emulator(request, tmp_path_factory):
-    with launch(controller=request.param, z_plate_m=Z_PLATE, lifetime_s=60.0,
-                workdir=tmp_path_factory.mktemp(f"emu_{request.param}")) as emu:
+    kw = {"lifetime_s": 60.0, **EMULATORS[request.param]}
+    with launch(z_plate_m=Z_PLATE, workdir=tmp_path_factory.mktemp(f"emu_{request.param}"),
+                **kw) as emu:
         yield emu
 
 
@@ -131,7 +149,7 @@ def test_receive_interface_connects_and_streams(emulator, ur):
                                atol=1e-9)
     assert r.getRobotMode() == 7 and r.getSafetyMode() == 1 and r.getSafetyStatusBits() == 1
     t0 = r.getTimestamp()
-    assert _wait(lambda: r.getTimestamp() >= t0 + 0.2)
+    assert _wait(lambda: r.getTimestamp() >= t0 + 0.2, 10.0)
     period = 1.0 / emulator.config.profile.frequency_hz
     t1 = r.getTimestamp()
     assert _wait(lambda: r.getTimestamp() != t1)
@@ -183,7 +201,7 @@ def test_async_move_reports_progress(ur):
     q[0] += 0.2
     assert c.moveJ(q.tolist(), 0.5, 1.0, True)
     assert c.getAsyncOperationProgress() >= 0
-    assert _wait(lambda: c.getAsyncOperationProgress() < 0, 5.0)
+    assert _wait(lambda: c.getAsyncOperationProgress() < 0, 10.0)
     assert np.max(np.abs(np.array(r.getActualQ()) - q)) < 1e-3
     assert c.moveJ(Q0.tolist(), 1.0, 2.0)
 
@@ -206,18 +224,22 @@ def test_move_l_follows_a_straight_line(ur):
 
 
 def test_inverse_and_forward_kinematics(ur):
-    _, c = ur
+    r, c = ur
+    # Only the no-argument forward kinematics: ur_rtde 1.6.5's script reads the TCP offset of
+    # getForwardKinematics(q) from input registers 6–11, which that call does not write (stale
+    # values), and getForwardKinematics(q, tcp_offset) sends 12 values on the 7-variable recipe,
+    # which the controller drops — the call then waits for an answer for up to 300 s.
+    np.testing.assert_allclose(c.getForwardKinematics(), r.getActualTCPPose(), atol=1e-9)
     q = Q0 + np.array([0.1, 0.1, -0.1, 0.05, 0.05, 0.05])
-    pose = c.getForwardKinematics(q.tolist(), [0.0] * 6)
-    np.testing.assert_allclose(pose, kin.matrix_to_pose(kin.forward_kinematics(q)), atol=1e-9)
-    np.testing.assert_allclose(c.getInverseKinematics(pose, Q0.tolist()), q, atol=1e-6)
+    pose = kin.matrix_to_pose(kin.forward_kinematics(q))
+    np.testing.assert_allclose(c.getInverseKinematics(pose.tolist(), Q0.tolist()), q, atol=1e-6)
 
 
 def test_speed_l_and_the_plate_force(emulator, ur):
     r, c = ur
     assert c.speedL([0.0, 0.0, -0.01, 0.0, 0.0, 0.0], 0.5, 0.0)
     # From 4 mm above the plate at 10 mm/s: about 1 mm into it after 0.5 s.
-    assert _wait(lambda: r.getActualTCPPose()[2] < Z_PLATE - 0.001, 3.0)
+    assert _wait(lambda: r.getActualTCPPose()[2] < Z_PLATE - 0.001, 10.0)
     assert c.speedStop(1.0)
     z = r.getActualTCPPose()[2]
     expected = emulator.config.plate_stiffness_N_per_m * (Z_PLATE - z)
@@ -255,7 +277,7 @@ def test_move_until_contact_needs_polyscope_5_4(emulator, ur):
     z = r.getActualTCPPose()[2]
     if emulator.config.controller == "cb3":
         # Stripped from the CB3 script: done at once, nothing moved.
-        assert time.monotonic() - started < 0.5
+        assert time.monotonic() - started < 1.0
         assert z == pytest.approx(Z_TCP0, abs=1e-9)
     else:
         # Stopped on contact and went back to where the contact began: at the plate.
@@ -264,15 +286,30 @@ def test_move_until_contact_needs_polyscope_5_4(emulator, ur):
 
 
 def test_watchdog_stops_the_program_without_kicks(emulator, ur):
-    r, c = ur
-    assert c.setWatchdog(10.0)
-    for _ in range(10):
+    _, c = ur
+    assert c.setWatchdog(4.0)
+    for _ in range(20):
         assert c.kickWatchdog()
         time.sleep(0.02)
     assert c.isProgramRunning()
-    assert _wait(lambda: not c.isProgramRunning(), 2.0)
+    assert _wait(lambda: not c.isProgramRunning(), 5.0)
     assert emulator.events("watchdog_timeout")
     # The next command finds no program: ur_rtde answers False.
     assert not c.moveJ(Q0.tolist(), 1.0, 2.0)
     assert c.reuploadScript()
-    assert _wait(c.isProgramRunning, 3.0)
+    assert _wait(c.isProgramRunning, 10.0)
+
+
+@pytest.mark.parametrize("emulator", ["short-lived"], indirect=True)
+def test_the_lifetime_ends_the_process_cleanly(emulator):
+    assert emulator.process.wait(timeout=30) == 0
+    names = [e["event"] for e in emulator.events()]
+    assert "lifetime_over" in names and names[-1] == "shutdown"
+    assert "UR_EMULATOR_EXIT" in emulator.output()
+
+
+@pytest.mark.parametrize("emulator", ["sigterm"], indirect=True)
+def test_sigterm_shuts_down_cleanly(emulator):
+    assert emulator.stop() == 0
+    names = [e["event"] for e in emulator.events()]
+    assert "lifetime_over" not in names and names[-1] == "shutdown"

@@ -1,6 +1,7 @@
 """End to end: the whole inspection Diagram on a small structure with the shipped models."""
 
 import json
+from pathlib import Path
 
 import pytest
 import yaml
@@ -61,3 +62,21 @@ def test_run_folder_keeps_report_replay_and_every_touch(run):
     manifest = (out / "touches" / "manifest.jsonl").read_text().splitlines()
     assert len(manifest) >= result["touches"]["active"]
     assert len(list((out / "touches").glob("touch_*.png"))) == result["touches"]["active"]
+
+
+def test_hardware_in_the_loop_inspection_matches_the_simulated_one(run, tmp_path):
+    """The arm on the loopback UR emulator over RTDE (the real ur_rtde client), the sensors
+    simulated following it: the same Diagram completes, and touch reconstructs the crack
+    within 2× the all-simulated run's mean distance."""
+    simulated, sim_out = run
+    root = Path(__file__).resolve().parents[1]
+    out = tmp_path / "hil"
+    result = run_inspection(scenario_path=str(root / "diagrams" / "hardware_emulated.yaml"),
+                            structure=str(sim_out.parent / "tiny.yaml"), method="active",
+                            out_dir=out)
+    assert json.loads((out / "status.json").read_text())["state"] == "finished"
+    assert result["touches"]["active"] == simulated["touches"]["active"]
+    hil, sim = (r["reconstruction"]["active_tactile"] for r in (result, simulated))
+    assert hil["mean_mm"] <= 2.0 * sim["mean_mm"] and hil["coverage"] >= 0.9
+    log = [json.loads(line) for line in (out / "arm_log.jsonl").read_text().splitlines()]
+    assert log[0]["event"] == "connect" and log[-1]["event"] == "closed"

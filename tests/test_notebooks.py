@@ -49,3 +49,11 @@ def test_diagram_inspection_notebook_runs(tmp_path):
                if "image/svg+xml" in o.get("data", {}))
     assert svgs == 2
     assert (tmp_path / "run" / "meshcat.html").exists()
+
+
+def test_hardware_port_notebook_runs_against_the_emulator(tmp_path):
+    nb = execute("02_hardware_port.ipynb", {"EMULATOR_LIFETIME_S": 90.0},
+                 Path(__file__).resolve().parents[1])
+    text = "".join(o.get("text", "") for c in nb.cells if c.cell_type == "code"
+                   for o in c.outputs)
+    assert "press ended: contact" in text and "driver closed, emulator stopped" in text

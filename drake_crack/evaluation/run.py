@@ -53,11 +53,15 @@ EMULATOR_LIFETIME_S = 1800.0
 
 
 def _noise(scenario: Scenario) -> dict:
-    return {"camera": asdict(scenario.camera.noise),
-            "hand_eye_error": asdict(scenario.camera.hand_eye_error),
-            "gelsight_mount_error": asdict(scenario.gelsight.mount_error),
-            "wrench": asdict(scenario.arm.wrench_noise),
-            "repeatability_m": scenario.arm.repeatability_m}
+    noise = {"camera": asdict(scenario.camera.noise),
+             "hand_eye_error": asdict(scenario.camera.hand_eye_error),
+             "gelsight_mount_error": asdict(scenario.gelsight.mount_error)}
+    if isinstance(scenario.arm, RtdeUr5):
+        noise["wrench"] = {"source": f"RTDE ({scenario.arm.controller})"}
+    else:
+        noise["wrench"] = asdict(scenario.arm.wrench_noise)
+        noise["repeatability_m"] = scenario.arm.repeatability_m
+    return noise
 
 
 def _simulate_until_done(diagram, context, n_targets_of, limit_s: float, label: str,
@@ -136,7 +140,7 @@ def _real_arm(scenario: Scenario, out: Path):
     with contextlib.ExitStack() as stack:
         if scenario.arm.launch_emulator:
             stack.enter_context(launch_emulator_for(scenario, EMULATOR_LIFETIME_S,
-                                                    workdir=out / "emulator"))
+                                                    workdir=(out / "emulator").resolve()))
         driver = driver_from_scenario(scenario, log_path=out / "arm_log.jsonl")
         driver.connect()
         stack.callback(driver.close)

@@ -89,12 +89,10 @@ def _follower_scenario(scenario: Scenario) -> Scenario:
 
 
 def _add_arm(builder: DiagramBuilder, scenario: Scenario, driver) -> RtdeUr5System:
-    arm, motion = _arm(scenario), scenario.motion
+    arm = _arm(scenario)
     real = builder.AddNamedSystem("ur5_rtde", RtdeUr5System(
-        driver, 1.0 / arm.frequency_hz, StreamingLimits(
-            max_velocity_rad_s=tuple(motion.max_velocity_rad_s),
-            max_acceleration_rad_s2=tuple(motion.max_acceleration_rad_s2),
-            max_tracking_error_rad=arm.max_tracking_error_rad)))
+        driver, 1.0 / arm.frequency_hz,
+        StreamingLimits(max_tracking_error_rad=arm.max_tracking_error_rad)))
     builder.ExportInput(real.GetInputPort("ur5.position"), "ur5.position")
     builder.ExportOutput(real.GetOutputPort("ur5.state_estimated"), "ur5.state_estimated")
     builder.ExportOutput(real.GetOutputPort("ur5.wrench_measured"), "ur5.wrench_measured")

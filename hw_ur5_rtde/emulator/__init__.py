@@ -186,13 +186,13 @@ class Emulator:
         records = [json.loads(line) for line in lines if line.strip()]
         return records if event is None else [r for r in records if r["event"] == event]
 
-    def wait_for(self, event: str, timeout_s: float = 5.0, **match) -> dict:
-        """The first event named ``event`` whose fields equal ``match``, waiting up to
-        timeout_s."""
+    def wait_for(self, event: str, timeout_s: float = 5.0, where=None, **match) -> dict:
+        """The first event named ``event`` whose fields equal ``match`` and for which
+        ``where(record)`` (if given) is true, waiting up to timeout_s."""
         deadline = time.monotonic() + timeout_s
         while True:
             for r in self.events(event):
-                if all(r.get(k) == v for k, v in match.items()):
+                if all(r.get(k) == v for k, v in match.items()) and (where is None or where(r)):
                     return r
             if time.monotonic() > deadline:
                 raise TimeoutError(f"no {event!r} event {match or ''} after {timeout_s:g} s")

@@ -97,14 +97,36 @@ class Arm:
         self._angle = 0.0
         self._target = np.zeros(6)
         self._accel = 1.0
+        self._servo_time = dt
         self._twist = np.zeros(6)
+        self._frames_key = None
+        self._frames: list[np.ndarray] = []
+        self._jacobian: np.ndarray | None = None
 
     # -- kinematics of the current state ----------------------------------------------------
+    def frames(self) -> list[np.ndarray]:
+        """DH frames at the current q, computed once per configuration (the controller asks for
+        them, and the Jacobian, several times a tick)."""
+        key = self.q.tobytes() + self.X_ET.tobytes()
+        if key != self._frames_key:
+            self._frames = kin.dh_frames(self.q)
+            self._jacobian = None
+            self._frames_key = key
+        return self._frames
+
     def X_BT(self, q=None) -> np.ndarray:
-        return kin.forward_kinematics(self.q if q is None else q, self.X_ET)
+        if q is not None:
+            return kin.forward_kinematics(q, self.X_ET)
+        return self.frames()[-1] @ self.X_ET
+
+    def jacobian(self) -> np.ndarray:
+        frames = self.frames()
+        if self._jacobian is None:
+            self._jacobian = kin.jacobian_from_frames(frames, (frames[-1] @ self.X_ET)[:3, 3])
+        return self._jacobian
 
     def tcp_twist(self) -> np.ndarray:
-        return kin.jacobian(self.q, self.X_ET) @ self.qd
+        return self.jacobian() @ self.qd if np.any(self.qd) else np.zeros(6)
 
     # -- starting motions -------------------------------------------------------------------
     def move_joints(self, q_goal, v: float, a: float) -> float:
@@ -155,7 +177,7 @@ class Arm:
         if self.motion != "servoj":
             self._start("servoj")
         self._target = np.asarray(q_target, dtype=float).reshape(6).copy()
-        self._accel = max(time_s, self.dt)
+        self._servo_time = max(time_s, self.dt)
 
     def stop_joints(self, a: float) -> None:
         """Decelerate every joint to rest at a (rad/s², leading axis)."""
@@ -217,8 +239,7 @@ class Arm:
             step = self._accel * dt
             self._twist = self._twist + np.concatenate([_limit_norm(dv[:3], step),
                                                         _limit_norm(dv[3:], step)])
-            J = kin.jacobian(self.q, self.X_ET)
-            self.qd = _limit_inf(kin.damped_pinv_solve(J, self._twist),
+            self.qd = _limit_inf(kin.damped_pinv_solve(self.jacobian(), self._twist),
                                  kin.JOINT_SPEED_LIMIT_RAD_S)
             self.q = self.q + self.qd * dt
             if m == "stopl" and not np.any(self._twist):
@@ -231,7 +252,7 @@ class Arm:
             if m == "stopj" and not np.any(self.qd):
                 finished = True
         elif m == "servoj":
-            self.qd = _limit_inf((self._target - self.q) / self._accel,
+            self.qd = _limit_inf((self._target - self.q) / self._servo_time,
                                  kin.JOINT_SPEED_LIMIT_RAD_S)
             self.q = self.q + self.qd * dt
         if np.any(np.abs(self.q) > kin.JOINT_POSITION_LIMIT_RAD):

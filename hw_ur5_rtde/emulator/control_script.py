@@ -54,7 +54,6 @@ COMMAND_NAMES = {
 }
 # The script's main loop takes these every tick and answers ready without a done handshake.
 REALTIME_COMMANDS = frozenset({24, 11, 9, 10, 6, 25, 26, 27, 38, 58, 66, 67, 68, 69, 70, 71})
-MOTION_STOP_COMMANDS = frozenset({15, 16, 33, 34})
 
 # ``tool_contact`` moves are 5.4+ features (``$5.4`` lines); on a CB3 they are filtered out.
 _CONTACT_MARKER = "tool_contact(direction=contact_dir)"
@@ -110,14 +109,13 @@ class ControlScript:
         self._start_at = None
         self._executing = False
         self._blocking = None           # a predicate: the blocking command has finished
-        self._blocking_cmd = 0
         self._async_running = False
-        self._async_on_arm = False
         self._async_count = 0
         self._async_id = 0
         self._speed_type = 0
         self._last_rt = None
         self._contact = None
+        self._unsupported_seen: set[int] = set()
 
     # -- program life cycle -----------------------------------------------------------------
     def upload(self, text: str) -> None:
@@ -201,13 +199,11 @@ class ControlScript:
             if waiter is None:
                 self._signal(DONE)
             else:
-                self._blocking, self._blocking_cmd = waiter, cmd
+                self._blocking = waiter
 
     def arm_finished(self) -> None:
-        """The arm ended a finite motion (a move or a stop)."""
-        if self._async_on_arm:
-            self._async_on_arm = False
-            self._finish_async()
+        """The arm ended a finite motion (a move or a stop): an async one is done."""
+        self._finish_async()
 
     def motion_error(self, message: str) -> None:
         """A runtime error in the program (no IK along a movel, a joint limit): it stops."""
@@ -228,9 +224,8 @@ class ControlScript:
             word += min(value, 32767) + 32768
         self.c.set_oreg(2, word)
 
-    def _start_async(self, on_arm: bool = True) -> None:
+    def _start_async(self) -> None:
         self._async_running = True
-        self._async_on_arm = on_arm
         self._write_async(0)
 
     def _finish_async(self) -> None:
@@ -242,9 +237,8 @@ class ControlScript:
         return np.array([self.c.dreg(first + i) for i in range(6)])
 
     def _stop_async_move(self) -> None:
-        if self._async_running:
-            self._async_on_arm = False
-            self._finish_async()
+        """A new motion supersedes a running async one: that operation counts as finished."""
+        self._finish_async()
 
     # -- commands ---------------------------------------------------------------------------
     def _process(self, cmd: int):
@@ -293,6 +287,8 @@ class ControlScript:
         if cmd == 8:
             c.zero_ft_sensor()
             return None
+        if cmd in (9, 10, 11):
+            self._stop_async_move()
         if cmd == 9:
             self._speed_type = 1
             c.note_event("speedj")
@@ -326,6 +322,9 @@ class ControlScript:
             return at_rest
         if cmd == 17:
             c.payload_kg = c.dreg(0)
+            return None
+        if cmd == 26:
+            c.set_dreg_out(0, c.dt)
             return None
         if cmd == 29:
             arm.X_ET = kin.pose_to_matrix(self._q(0))
@@ -387,7 +386,9 @@ class ControlScript:
             self.c.log("stop_script")
             self.stop("stopScript")
             return None
-        c.log("unsupported_command", cmd=cmd, name=name)
+        if cmd not in self._unsupported_seen:
+            self._unsupported_seen.add(cmd)
+            c.log("unsupported_command", cmd=cmd, name=name)
         return None
 
     def _write_doubles(self, values) -> None:

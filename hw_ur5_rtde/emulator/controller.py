@@ -76,6 +76,7 @@ class Controller:
         self.text_queue: list[tuple[str, int]] = []
         self._log_file = open(cfg.event_log, "a", encoding="utf-8") if cfg.event_log else None
         self.execution_time_s = 0.0
+        self._X = None
         self._refresh()
 
     # -- event log --------------------------------------------------------------------------
@@ -227,8 +228,14 @@ class Controller:
 
     def _refresh(self) -> None:
         """Quantities every output of this tick shares (one noise sample per tick)."""
-        self._X = self.arm.X_BT()
-        self.pose = kin.matrix_to_pose(self._X)
+        X = self.arm.X_BT()
+        if self._X is None or not np.array_equal(X, self._X):
+            self._X = X
+            self.pose = kin.matrix_to_pose(X)
+            frames = self.arm.frames()
+            self.elbow_position = frames[3][:3, 3]
+            # Gravity reaction seen by the tool's accelerometer (m/s², flange frame).
+            self.accelerometer = frames[6][:3, :3].T @ np.array([0.0, 0.0, 9.81])
         self.twist = self.arm.tcp_twist()
         noise = self._rng.normal(0.0, 1.0, 6) * self._sigma
         raw = self._bias + self.contact_force() + noise
@@ -291,13 +298,6 @@ class Controller:
                 ROBOT_MODE_POWER_ON: JOINT_MODE_IDLE}.get(self.robot_mode, JOINT_MODE_POWER_OFF)
         return (mode,) * 6
 
-    def elbow_position(self) -> np.ndarray:
-        return kin.dh_frames(self.arm.q)[3][:3, 3]
-
-    def accelerometer(self) -> np.ndarray:
-        """Gravity reaction seen by the tool's accelerometer (m/s², tool flange frame)."""
-        return kin.forward_kinematics(self.arm.q)[:3, :3].T @ np.array([0.0, 0.0, 9.81])
-
 
 def _jsonable(value):
     if isinstance(value, np.ndarray):
@@ -336,13 +336,13 @@ OUTPUT_GETTERS = {
     "robot_mode": lambda c: c.robot_mode,
     "joint_mode": lambda c: c.joint_mode(),
     "safety_mode": lambda c: c.safety_mode, "safety_status": lambda c: c.safety_mode,
-    "actual_tool_accelerometer": lambda c: c.accelerometer(),
+    "actual_tool_accelerometer": lambda c: c.accelerometer,
     "speed_scaling": lambda c: 1.0, "target_speed_fraction": lambda c: 1.0,
     "actual_momentum": lambda c: 0.0,
     "actual_main_voltage": lambda c: 48.1, "actual_robot_voltage": lambda c: 48.0,
     "actual_robot_current": lambda c: 0.6 + 0.3 * float(np.sum(np.abs(c.arm.qd))),
     "runtime_state": lambda c: c.script.runtime_state,
-    "elbow_position": lambda c: c.elbow_position(), "elbow_velocity": lambda c: (0.0,) * 3,
+    "elbow_position": lambda c: c.elbow_position, "elbow_velocity": lambda c: (0.0,) * 3,
     "robot_status_bits": lambda c: c.robot_status_bits,
     "safety_status_bits": lambda c: c.safety_status_bits,
     "analog_io_types": lambda c: 0,

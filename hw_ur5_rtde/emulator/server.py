@@ -55,7 +55,6 @@ class EmulatorServer:
         self.conns: dict[socket.socket, _Connection] = {}
         self.owners: dict[str, _Connection] = {}
         self._stop = False
-        self._ticks = 0
 
     # -- sockets ----------------------------------------------------------------------------
     def _listen(self) -> None:
@@ -228,6 +227,8 @@ class EmulatorServer:
             names, st, counts = recipe
             if len(payload) - 1 != st.size:
                 c.log("rtde_bad_input", recipe=payload[0], size=len(payload) - 1, expected=st.size)
+                c.queue_text(f"RTDE input package for recipe {payload[0]} has {len(payload) - 1}"
+                             f" bytes, the recipe {st.size}: ignored", level=0)
                 return
             flat = st.unpack_from(payload, 1)
             values, i = [], 0
@@ -247,7 +248,7 @@ class EmulatorServer:
         for conn in list(self.conns.values()):
             if conn.kind != "rtde" or not conn.started or c.t + 1e-9 < conn.next_send_t:
                 continue
-            names, getters, st, period = conn.outputs
+            _, getters, st, period = conn.outputs
             while conn.next_send_t <= c.t + 1e-9:
                 conn.next_send_t += period
             flat = []
@@ -299,7 +300,6 @@ class EmulatorServer:
                         due = _MAX_CATCH_UP_TICKS
                     for _ in range(due):
                         c.tick()
-                        self._ticks += 1
                     next_tick += due * c.dt
                     self._network()
                     self._stream()

@@ -1,0 +1,279 @@
+"""The RTDE UR5 driver against the loopback controller emulator, through the real ur_rtde client:
+moves, the client-side guarded press on the virtual plate, and every injected fault ending in a
+named error or press reason with the arm stopped and the driver's log intact.
+
+Emulator tests bind the fixed UR ports and run serialised: one module-scoped emulator at a time
+(one per scenario, chosen by indirect parametrisation; ``hw_ur5_rtde.emulator.pytest_plugin``).
+"""
+
+from __future__ import annotations
+
+import json
+import socket
+import time
+
+import numpy as np
+import pytest
+
+from hw_ur5_rtde import driver as drv
+from hw_ur5_rtde import kinematics as kin
+from hw_ur5_rtde.emulator import launch
+from hw_ur5_rtde.emulator.config import DEFAULT_INITIAL_Q
+
+pytest_plugins = ["hw_ur5_rtde.emulator.pytest_plugin"]
+
+HOST = "127.0.0.1"
+Q0 = np.array(DEFAULT_INITIAL_Q)
+Z_TCP0 = float(kin.forward_kinematics(Q0)[2, 3])
+STANDOFF_M = 0.003
+Z_PLATE = Z_TCP0 - STANDOFF_M
+STIFFNESS = 20000.0
+PRESS_SPEED = 0.006
+# CB3 force is estimated (σ ≈ 3.5 N): a 5 N threshold on a 3-sample average would trip on noise
+# now and then; 10 N is 5σ of the filtered force.
+THRESHOLD_N = {"cb3": 10.0, "e-series": 5.0}
+# Faults land 0.25 s into the press: 1.5 mm down, still 1.5 mm above the plate.
+SCENARIOS = {
+    "cb3": {"controller": "cb3"},
+    "stream": {"controller": "cb3"},
+    "e-series": {"controller": "e-series"},
+    "drop": {"controller": "cb3", "faults": ["drop@speedl+0.25"]},
+    "pstop": {"controller": "cb3", "faults": ["pstop@speedl+0.25"]},
+    "stall": {"controller": "cb3", "faults": ["stall@speedl+0.25"]},
+    "spike": {"controller": "cb3", "faults": ["spike@speedl+0.25:force=80,duration=0.06"]},
+    # A controller that accepts the connection and never streams.
+    "silent": {"controller": "cb3", "faults": ["stall@0:duration=60"]},
+}
+
+
+def scenario(*names):
+    return pytest.mark.parametrize("emulator", names, indirect=True)
+
+
+@pytest.fixture(scope="module")
+def emulator(request, tmp_path_factory):
+    pytest.importorskip("rtde_control")
+    kw = SCENARIOS[request.param]
+    with launch(z_plate_m=Z_PLATE, stiffness_N_per_m=STIFFNESS, lifetime_s=60.0,
+                workdir=tmp_path_factory.mktemp(f"emu_{request.param}"), **kw) as emu:
+        yield emu
+
+
+@pytest.fixture(scope="module")
+def arm(emulator):
+    d = drv.RtdeUr5Driver(HOST, [HOST], controller=emulator.config.controller,
+                          log_path=emulator.workdir / "driver.jsonl")
+    d.connect()
+    yield d
+    d.close()
+
+
+def _log(d: drv.RtdeUr5Driver) -> list[dict]:
+    """The driver's log; every line must be a whole JSON record."""
+    with open(d.log.path, encoding="utf-8") as f:
+        return [json.loads(line) for line in f]
+
+
+def _press(arm, **overrides):
+    kw = dict(direction=[0.0, 0.0, -1.0], speed_m_s=PRESS_SPEED,
+              threshold_N=THRESHOLD_N[arm.controller], force_cap_N=25.0, travel_limit_m=0.01,
+              timeout_s=5.0)
+    kw.update(overrides)
+    return arm.guarded_press(**kw)
+
+
+def _assert_fault_logged_and_stop_attempted(arm, fault_type: str) -> None:
+    log = _log(arm)
+    kinds = [r["event"] for r in log]
+    faults = [i for i, r in enumerate(log) if r["event"] == "fault" and r["type"] == fault_type]
+    assert faults, f"no {fault_type} in the log: {kinds}"
+    assert log[faults[0]]["message"]
+    assert "stop_attempt" in kinds[faults[0]:], kinds
+
+
+# -- no emulator needed ---------------------------------------------------------------------------
+def test_host_outside_the_allow_list_is_refused_before_any_socket(monkeypatch, tmp_path):
+    opened = []
+
+    def refuse(*args, **kwargs):
+        opened.append(args)
+        raise AssertionError("a connection was attempted")
+
+    monkeypatch.setattr(socket.socket, "connect", refuse)
+    monkeypatch.setattr(socket.socket, "connect_ex", refuse)
+    monkeypatch.setattr(socket, "create_connection", refuse)
+    monkeypatch.setattr(socket, "getaddrinfo", refuse)
+    # ur_rtde connects from C++, past Python's socket module: its constructors must not run.
+    for module, cls in (("rtde_receive", "RTDEReceiveInterface"),
+                        ("rtde_control", "RTDEControlInterface"),
+                        ("dashboard_client", "DashboardClient")):
+        mod = pytest.importorskip(module)
+        monkeypatch.setattr(mod, cls, refuse)
+    log_path = tmp_path / "driver.jsonl"
+    for host, allowed in (("192.168.1.10", [HOST]), (HOST, []), ("localhost", [HOST])):
+        with pytest.raises(drv.HostNotAllowed, match="not in allowed_hosts"):
+            drv.RtdeUr5Driver(host, allowed, log_path=log_path).connect()
+    assert opened == []
+    assert not log_path.exists()
+
+
+def test_press_and_limits_arguments_are_checked():
+    d = drv.RtdeUr5Driver(HOST, [HOST])
+    with pytest.raises(ValueError, match="direction"):
+        d.guarded_press([0, 0, 0], 0.005, 5.0, 20.0, 0.01, 5.0)
+    with pytest.raises(ValueError, match="below force_cap"):
+        d.guarded_press([0, 0, -1], 0.005, 40.0, 20.0, 0.01, 5.0)
+    with pytest.raises(ValueError, match="6 finite"):
+        d.move_joints([0.0] * 5)
+    with pytest.raises(drv.ConnectionLost, match="not connected"):
+        d.move_joints(Q0)
+
+
+# -- against the emulator -------------------------------------------------------------------------
+@scenario("silent")
+def test_a_controller_that_never_streams_is_connection_lost(emulator):
+    # ur_rtde returns from its constructor without an error, not connected, with no joints.
+    d = drv.RtdeUr5Driver(HOST, [HOST], log_path=emulator.workdir / "driver.jsonl")
+    with pytest.raises(drv.ConnectionLost, match="not streaming"):
+        d.connect()
+    assert [r["type"] for r in _log(d) if r["event"] == "fault"] == ["ConnectionLost"]
+
+
+@scenario("cb3")
+def test_connect_health_and_state(arm):
+    h = arm.health()
+    assert h.ok and h.connected and h.program_running
+    assert (h.robot_mode_name, h.safety_mode_name) == ("RUNNING", "NORMAL")
+    assert h.controller_version == "3.15.7.106331"
+    s = arm.state()
+    np.testing.assert_allclose(s.q_rad, Q0, atol=1e-12)
+    np.testing.assert_allclose(s.X_BT, kin.forward_kinematics(Q0), atol=1e-9)
+    np.testing.assert_allclose(kin.matrix_to_pose(s.X_BT), s.tcp_pose, atol=1e-9)
+    assert s.wrench_N.shape == (6,) and np.all(np.isfinite(s.wrench_N))
+
+
+@scenario("cb3")
+def test_move_joints_arrives_and_speeds_are_clamped(arm, emulator):
+    # Up and away from the plate all the way.
+    q = Q0 + np.array([0.15, -0.15, 0.1, 0.05, -0.08, 0.2])
+    result = arm.move_joints(q, speed_rad_s=10.0, accel_rad_s2=50.0)
+    assert result.error < 1e-3
+    assert np.max(np.abs(arm.state().q_rad - q)) < 1e-3
+    sent = [e for e in emulator.events("command") if e["name"] == "movej"][-1]
+    assert sent["args"][6:8] == [arm.limits.joint_speed_rad_s, arm.limits.joint_accel_rad_s2]
+    assert arm.move_joints(Q0).error < 1e-3
+
+
+@scenario("cb3")
+def test_move_linear_there_and_back(arm):
+    start = arm.state().X_BT
+    goal = start.copy()
+    goal[:3, 3] += [0.02, -0.01, 0.015]
+    result = arm.move_linear(goal, speed_m_s=0.1)
+    assert result.error < 1e-3
+    np.testing.assert_allclose(arm.state().X_BT, goal, atol=1e-6)
+    assert arm.move_linear(kin.matrix_to_pose(start)).error < 1e-3
+
+
+@scenario("cb3", "e-series")
+def test_guarded_press_stops_within_a_millimetre_of_the_threshold_crossing(arm):
+    threshold = THRESHOLD_N[arm.controller]
+    result = _press(arm)
+    assert result.reason == drv.CONTACT and result.contact
+    assert result.press_force_N >= threshold
+    # Where the plate's force (stiffness × penetration) crosses the threshold.
+    z_cross = Z_PLATE - threshold / STIFFNESS
+    assert abs(result.X_BT_latch[2, 3] - z_cross) < 1e-3
+    assert abs(result.X_BT_final[2, 3] - z_cross) < 1e-3
+    assert np.max(np.abs(arm.state().qd_rad_s)) == 0.0
+    records = [r for r in _log(arm) if r["event"] == "result" and r["name"] == "guarded_press"]
+    assert records[-1]["reason"] == "contact"
+    assert arm.move_joints(Q0).error < 1e-3
+
+
+@scenario("cb3")
+def test_guarded_press_travel_limit_and_timeout_are_reasons(arm):
+    away = dict(direction=[0.0, 0.0, 1.0])
+    result = _press(arm, travel_limit_m=0.002, **away)
+    assert result.reason == drv.TRAVEL_LIMIT
+    assert 0.002 <= result.travel_m < 0.003
+    result = _press(arm, speed_m_s=0.001, timeout_s=0.3, **away)
+    assert result.reason == drv.TIMEOUT
+    assert result.duration_s >= 0.3
+    assert arm.health().ok
+    assert arm.move_joints(Q0).error < 1e-3
+
+
+@scenario("stream")
+def test_speed_joints_streams_and_a_silent_caller_trips_the_watchdog(arm, emulator):
+    q_start = arm.state().q_rad
+    period = 0.008
+    until = time.monotonic() + 0.4
+    while time.monotonic() < until:
+        arm.speed_joints([5.0, 0.0, 0.0, 0.0, 0.0, 0.0], 2.0, period)
+        time.sleep(period)
+    # Clamped to the joint speed limit, direction kept.
+    sent = [e for e in emulator.events("command") if e["name"] == "speedj"]
+    assert sent and max(e["args"][0] for e in sent) == arm.limits.joint_speed_rad_s
+    assert arm.state().q_rad[0] > q_start[0] + 0.02
+    assert arm.stop()
+    assert np.max(np.abs(arm.state().qd_rad_s)) == 0.0
+    # Between operations the keep-alive feeds the watchdog (two of its periods here).
+    time.sleep(2.0 / arm.watchdog_hz)
+    assert arm.health().ok
+    # A caller that stops streaming without stop(): the controller's watchdog ends the program.
+    arm.speed_joints([0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 2.0, period)
+    emulator.wait_for("program_stopped", timeout_s=3.0, reason="watchdog")
+    with pytest.raises(drv.ProgramNotRunning):
+        arm.speed_joints([0.1, 0.0, 0.0, 0.0, 0.0, 0.0], 2.0, period)
+
+
+@scenario("drop")
+def test_dropped_connection_is_connection_lost(arm, emulator):
+    with pytest.raises(drv.ConnectionLost):
+        _press(arm)
+    _assert_fault_logged_and_stop_attempted(arm, "ConnectionLost")
+    # Nothing can reach the controller now; its watchdog, no longer kicked, stops the program
+    # and with it the arm.
+    emulator.wait_for("fault", kind="drop")
+    emulator.wait_for("watchdog_timeout", timeout_s=3.0)
+    emulator.wait_for("program_stopped", reason="watchdog")
+    with pytest.raises(drv.RobotFault):
+        arm.move_joints(Q0)
+
+
+@scenario("pstop")
+def test_protective_stop_is_protective_stop(arm, emulator):
+    with pytest.raises(drv.ProtectiveStop, match="protective stop") as info:
+        _press(arm)
+    assert info.value.health.protective_stop
+    _assert_fault_logged_and_stop_attempted(arm, "ProtectiveStop")
+    emulator.wait_for("protective_stop")
+    assert np.max(np.abs(arm.state().qd_rad_s)) == 0.0
+    assert arm.health().protective_stop
+
+
+@scenario("stall")
+def test_stalled_stream_is_stream_stalled(arm, emulator):
+    with pytest.raises(drv.StreamStalled, match="timestamp"):
+        _press(arm)
+    _assert_fault_logged_and_stop_attempted(arm, "StreamStalled")
+    fault_t = emulator.wait_for("fault", kind="stall")["t"]
+    # The zero speed still gets through (inputs flow, outputs stalled); the watchdog follows.
+    emulator.wait_for("command", name="speedl",
+                      where=lambda e: e["t"] > fault_t and not any(e["args"][:6]))
+    emulator.wait_for("program_stopped", timeout_s=3.0, reason="watchdog")
+
+
+@scenario("spike")
+def test_force_spike_is_the_force_cap_reason(arm, emulator):
+    result = _press(arm)
+    assert result.reason == drv.FORCE_CAP
+    assert result.peak_force_N >= 25.0
+    # Still well above the plate: the spike, not a contact.
+    assert result.X_BT_latch[2, 3] > Z_PLATE + 0.0005
+    spike_t = emulator.wait_for("fault", kind="spike")["t"]
+    emulator.wait_for("command", name="speed_stop", where=lambda e: e["t"] >= spike_t)
+    assert np.max(np.abs(arm.state().qd_rad_s)) == 0.0
+    assert [r["reason"] for r in _log(arm) if r["event"] == "result"][-1] == "force_cap"
+    assert arm.health().ok
