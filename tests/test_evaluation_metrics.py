@@ -36,3 +36,16 @@ def test_edges_are_labelled_by_the_nearest_ground_truth_mark():
     counts = M.edge_counts(labels, rejected={1, 2})
     assert counts == {"real_total": 1, "real_kept": 1, "fake_total": 1, "fake_rejected": 1,
                       "spurious_total": 1, "spurious_rejected": 1}
+
+
+def test_on_part_keeps_points_inside_the_inset_top_face():
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from drake_crack.evaluation.baselines import on_part
+
+    X_WS = RigidTransform(RotationMatrix.MakeZRotation(0.5), [0.45, 0.0, 0.01])
+    p_S = np.array([[0.0, 0.0, 0.0], [0.0735, 0.0, 0.0], [0.0745, 0.0, 0.0],
+                    [0.0, -0.0495, 0.0], [0.0, -0.0485, 0.0], [0.08, 0.0, 0.0]])
+    kept = on_part(X_WS.multiply(p_S.T).T, X_WS, (0.15, 0.10), edge_margin_m=0.001)
+    np.testing.assert_allclose(X_WS.inverse().multiply(kept.T).T, p_S[[0, 1, 4]], atol=1e-12)
+    assert on_part(np.zeros((0, 3)), X_WS, (0.15, 0.10), 0.001).shape == (0, 3)

@@ -26,7 +26,7 @@ from pydrake.systems.analysis import Simulator
 from tqdm import tqdm
 
 from drake_crack.evaluation import metrics as M
-from drake_crack.evaluation.baselines import aligned_vision_points, vision_points
+from drake_crack.evaluation.baselines import aligned_vision_points, on_part, vision_points
 from drake_crack.evaluation.report import edges_picture, top_view, write_report
 from drake_crack.motion.builder import MakeTouchDiagram
 from drake_crack.motion.passive_scan import passive_targets
@@ -38,7 +38,7 @@ from drake_crack.station.hardware_station import driver_from_scenario, launch_em
 from drake_crack.station.snapshot import ground_truth_overlay
 from drake_crack.station.structure_spec import resolve_spec
 from drake_crack.station.station import station_info
-from drake_crack.tactile.reconstruction import merge, reconstruct_touch
+from drake_crack.tactile.reconstruction import Reconstruction, merge, reconstruct_touch
 from drake_crack.tactile.rejection import RejectionParams
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
 from drake_crack.vision import metrics as pixel_metrics
@@ -48,6 +48,9 @@ from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 METHODS = ("active", "passive", "vision", "aligned-vision", "all")
 # After the sequencer is done, the tactile segmenter needs a tick to see the last touch.
 SETTLE_S = 0.05
+# The passive baseline keeps crack points this far inside the part's edge (the elastomer's blur
+# lets an edge under a view's overhanging corner bleed about a millimetre onto the part).
+PASSIVE_EDGE_MARGIN_M = 0.001
 # The emulator outlives any one hardware-in-the-loop inspection of a default structure.
 EMULATOR_LIFETIME_S = 1800.0
 
@@ -130,7 +133,16 @@ def run_passive(scenario: Scenario, out: Path, tactile_weights, limit_s: float) 
                                              info.X_EC_believed,
                                              press_force_N=record.press_force_N))
     return {"wall_s": wall, "robot_s": context.get_time(), "log": log,
-            "reconstruction": merge(touches)}
+            "reconstruction": passive_reconstruction(touches, info.X_WS, spec.size_m)}
+
+
+def passive_reconstruction(touches, X_WS: RigidTransform, size_m) -> Reconstruction:
+    """The passive scan's touches merged, less what lies off the part (``on_part``)."""
+    merged = merge(touches)
+    return Reconstruction(
+        outline_W=on_part(merged.outline_W, X_WS, size_m, PASSIVE_EDGE_MARGIN_M),
+        centreline_W=on_part(merged.centreline_W, X_WS, size_m, PASSIVE_EDGE_MARGIN_M),
+        touches=merged.touches)
 
 
 @contextlib.contextmanager
