@@ -14,6 +14,12 @@ arm: !RtdeUr5
   controller: cb3
   frequency_hz: 125.0
   initial_q_rad: [2.24, -1.9, 1.9, -1.57, -1.57, 0.0]
+  watchdog_hz: 2.0                 # the controller stops the program if commands pause longer
+  max_tracking_error_rad: 0.1      # a streamed command this far from the arm stops it
+  sensors: real                    # RealSense D435i + GelSight webcam (docs/hardware.md)
+  gelsight_device: "0"             # V4L2 index or device path
+  gelsight_exposure: 156           # locked exposure, the driver's raw units; null leaves it alone
+  realsense_serial: ""             # empty: the first D435i found
 motion:
   max_velocity_rad_s: [0.5, 0.5, 0.5, 0.8, 0.8, 0.8]   # slower than simulation for a first run
   max_acceleration_rad_s2: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
