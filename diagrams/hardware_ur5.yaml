@@ -8,6 +8,9 @@ structure:
 camera:
   position_m: [0.50, 0.0, 0.33]
   look_at_m: [0.45, 0.0, 0.01]
+gelsight:
+  calibration_xyz_m: [0.0, 0.0, 0.0]     # the webcam's mount calibration (docs/hardware.md, step 2)
+  calibration_rpy_deg: [0.0, 0.0, 0.0]
 arm: !RtdeUr5
   host: 192.168.1.10
   allowed_hosts: [192.168.1.10]    # the driver contacts no other host

@@ -21,7 +21,7 @@ from typing import Union
 import numpy as np
 import yaml
 from pydrake.common.yaml import yaml_load_typed
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 from pydrake.multibody.plant import MultibodyPlantConfig
 
 from drake_crack.paths import DIAGRAMS_DIR
@@ -167,6 +167,15 @@ class GelSightConfig:
 
     mount_error: PoseErrorConfig = field(
         default_factory=lambda: PoseErrorConfig(translation_m=0.0001, rotation_deg=0.1))
+    # The mount calibration (hand-eye of the webcam): the webcam pose on the flange the pipeline
+    # believes is the CAD pose moved by this offset (m; roll-pitch-yaw in degrees, in the flange).
+    calibration_xyz_m: list[float] = _list(0.0, 0.0, 0.0)
+    calibration_rpy_deg: list[float] = _list(0.0, 0.0, 0.0)
+
+    def X_EC_believed(self, X_EC_cad: RigidTransform) -> RigidTransform:
+        """The calibrated webcam pose in the flange frame E."""
+        return RigidTransform(RollPitchYaw(np.deg2rad(self.calibration_rpy_deg)),
+                              self.calibration_xyz_m) @ X_EC_cad
 
 
 @dataclass
@@ -377,6 +386,8 @@ def validate(scenario: Scenario) -> Scenario:
             raise ScenarioError(f"arm.frequency_hz: must be in (0, 500], got {arm.frequency_hz}")
     for name in ("max_velocity_rad_s", "max_acceleration_rad_s2", "max_jerk_rad_s3"):
         _check_vector(getattr(s.motion, name), f"motion.{name}", 6)
+    _check_vector(s.gelsight.calibration_xyz_m, "gelsight.calibration_xyz_m", 3)
+    _check_vector(s.gelsight.calibration_rpy_deg, "gelsight.calibration_rpy_deg", 3)
     d = s.contact_detector
     if not 0 < d.threshold_N < d.force_cap_N:
         raise ScenarioError(f"contact_detector: needs 0 < threshold_N ({d.threshold_N}) < "

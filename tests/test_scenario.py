@@ -55,3 +55,18 @@ def test_camera_pose_looks_at_its_target_with_the_requested_image_up():
     # Image rows grow downwards: −y_C leans towards image_up_W.
     assert -R[:, 1] @ np.asarray(camera.image_up_W) > 0.9
     np.testing.assert_allclose(R.T @ R, np.eye(3), atol=1e-12)
+
+
+def test_gelsight_mount_calibration_moves_the_believed_webcam_pose():
+    from drake_crack.station.gelsight import GELSIGHT
+    from drake_crack.station.station import station_info
+
+    scenario = load_scenario()
+    base = station_info(scenario).X_EC_believed
+    np.testing.assert_allclose(base.GetAsMatrix4(), GELSIGHT.X_GC.GetAsMatrix4())
+    scenario.gelsight.calibration_xyz_m = [0.0002, 0.0, 0.0]
+    scenario.gelsight.calibration_rpy_deg = [0.0, 0.0, 90.0]
+    moved = station_info(scenario).X_EC_believed
+    np.testing.assert_allclose(moved.translation(), [0.0002, 0.0, GELSIGHT.X_GC.translation()[2]],
+                               atol=1e-12)
+    np.testing.assert_allclose(moved.rotation().matrix()[:2, 0], [0.0, 1.0], atol=1e-12)

@@ -8,7 +8,7 @@ the real arm puts it, and the tactile image and height map come from that contac
 contact detector sees is the real arm's (or the emulator's) wrist wrench. With ``arm.sensors:
 real`` the camera and GelSight ports come from ``hw_ur5_rtde.realsense`` and
 ``hw_ur5_rtde.gelsight_webcam``, the calibrated poses from the scenario (``camera`` is the
-hand-eye result; the webcam on the flange is the CAD pose); the GelSight exports
+hand-eye result; ``gelsight.calibration_*`` the webcam's mount calibration); the GelSight exports
 ``gelsight.contact_fraction`` (frame change) in place of the simulation's height map.
 
 ``launch_emulator_for`` starts the loopback controller emulator for a scenario whose arm is on
@@ -116,8 +116,8 @@ def _add_real_sensors(builder: DiagramBuilder, scenario: Scenario) -> None:
                           height=camera.height))))
     for name in ("camera.rgb_image", "camera.depth_image"):
         builder.ExportOutput(rgbd.GetOutputPort(name), name)
-    for name, X in (("camera.X_WC_believed", camera.X_WC()),
-                    ("gelsight.X_EC_believed", GELSIGHT.X_GC)):
+    X_EC = scenario.gelsight.X_EC_believed(GELSIGHT.X_GC)
+    for name, X in (("camera.X_WC_believed", camera.X_WC()), ("gelsight.X_EC_believed", X_EC)):
         source = builder.AddNamedSystem(name, ConstantValueSource(AbstractValue.Make(X)))
         builder.ExportOutput(source.get_output_port(), name)
 

@@ -158,7 +158,7 @@ def station_info(scenario: Scenario) -> StationInfo:
         structure=structure_files(spec), X_WS=X_WS(scenario, spec.thickness_m), X_WC_true=X_WC,
         X_WC_believed=X_WC @ pose_error(scenario.camera.hand_eye_error, seed, CAMERA_STREAM),
         X_EG_true=pose_error(scenario.gelsight.mount_error, seed, GELSIGHT_MOUNT_STREAM),
-        X_EC_believed=gelsight.GELSIGHT.X_GC,
+        X_EC_believed=scenario.gelsight.X_EC_believed(gelsight.GELSIGHT.X_GC),
         camera_K=scenario.camera.K(), webcam_K=gelsight.webcam_K())
 
 
