@@ -35,6 +35,7 @@ class WebcamSettings:
     width: int = 640
     height: int = 480
     exposure: float | None = None
+    fps: float = 30.0
     average_frames: int = 3
     warmup_frames: int = 5
     contact_change_levels: float = 10.0
@@ -100,14 +101,17 @@ class GelSightWebcam:
 
 class GelSightWebcamSystem(LeafSystem):
     """Output ``gelsight.image`` (numpy (H, W, 3) uint8 RGB): the latest averaged frame, read in
-    a periodic unrestricted update every ``period_s`` (hardware I/O only in events; the output
+    a periodic unrestricted update every ``period_s`` (default: the time an averaged capture
+    takes, so reading never holds up the Diagram; hardware I/O only in events; the output
     is a pure read of the state). Output ``gelsight.contact_fraction`` (1,): the share of the
     view changed from the reference frame taken at initialisation (the pad must be in the air
     then)."""
 
-    def __init__(self, webcam: GelSightWebcam, period_s: float = 1.0 / 30.0):
+    def __init__(self, webcam: GelSightWebcam, period_s: float | None = None):
         super().__init__()
         self._webcam = webcam
+        if period_s is None:
+            period_s = webcam.settings.average_frames / webcam.settings.fps
         blank = np.zeros((webcam.settings.height, webcam.settings.width, 3), np.uint8)
         self._frame = self.DeclareAbstractState(AbstractValue.Make(blank))
         self._contact_fraction = self.DeclareDiscreteState(1)
