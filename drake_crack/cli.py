@@ -85,6 +85,18 @@ def _train(args) -> int:
     return 0
 
 
+def _calibrate(args) -> int:
+    from drake_crack.vision.train import calibrate_threshold, load_train_config, with_overrides
+
+    config = with_overrides(load_train_config(args.config), data_dir=args.data)
+    if config.kind != args.kind:
+        raise ScenarioError(f"{args.config}: kind is '{config.kind}', the command calibrates "
+                            f"'{args.kind}'")
+    threshold = calibrate_threshold(args.weights, config)
+    print(f"{args.weights}: mask threshold {threshold:.2f} (best validation IoU)")
+    return 0
+
+
 def _eval(args) -> int:
     if args.kind == "vision":
         from drake_crack.vision.evaluate import evaluate_vision, format_table
@@ -215,6 +227,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--steps", type=int, default=None)
     p.add_argument("--seed", type=int, default=None)
     p.set_defaults(func=_train)
+
+    p = sub.add_parser("calibrate", help="choose a weights file's mask threshold on its "
+                                         "training config's validation split (rewrites it)")
+    p.add_argument("kind", choices=("vision", "tactile"))
+    p.add_argument("--weights", required=True, help="weights file to calibrate")
+    p.add_argument("--config", required=True, help="the training config YAML it was trained with")
+    p.add_argument("--data", default=None, help="override: generated data set folder")
+    p.set_defaults(func=_calibrate)
 
     p = sub.add_parser("eval", help="evaluate a segmenter: vision on the default structures, "
                                     "tactile on the held-out structures")

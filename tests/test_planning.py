@@ -212,3 +212,34 @@ def test_planner_config_maps_onto_planning_parameters():
     plan = plan_contacts(draw(SHAPES["line"][0]), plane_depth(), K, X_WC, params)
     steps = np.linalg.norm(np.diff(np.array([c.p_W for c in plan.contacts_on(0)]), axis=0), axis=1)
     assert steps.max() < 0.007
+
+
+def test_top_face_outline_is_the_part_rectangle_under_the_cracks():
+    """A 120 × 80 mm box, 12 mm high, yawed 15°, on a table: the outline from depth alone lies
+    within a pixel's footprint of its true sides; the cracks' own depth (into the gap) is
+    not taken for the top's level."""
+    from drake_crack.planning.part_outline import distance_to_outline, top_face_outline_W
+
+    table = plane_depth(noise_m=0.0)
+    v, u = np.mgrid[0:H, 0:W]
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((H, W))], -1)
+    d_W = rays @ X_WC.rotation().matrix().T
+    t_top = -(X_WC.translation()[2] - 0.012) / d_W[..., 2]
+    p_top = X_WC.translation() + d_W * t_top[..., None]
+    yaw = np.radians(15)
+    R = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
+    local = (p_top[..., :2] - [0.45, 0.0]) @ R.T
+    on_box = (np.abs(local[..., 0]) <= 0.06) & (np.abs(local[..., 1]) <= 0.04)
+    mask = draw([[[560, 300], [720, 420]]], width=6) & on_box
+    depth = np.where(on_box, t_top, table).astype(np.float32)
+    depth[mask] += 0.004                                 # the camera sees into the gap
+    depth = depth + np.random.default_rng(1).normal(0, 0.0005, depth.shape).astype(np.float32)
+    outline = top_face_outline_W(mask, depth, K, X_WC)
+    assert outline.shape == (4, 3)
+    assert outline[:, 2] == pytest.approx(0.012, abs=0.001)
+    c, s = np.cos(yaw), np.sin(yaw)
+    true = np.array([[0.45, 0.0]]) + np.array([[0.06, 0.04], [-0.06, 0.04], [-0.06, -0.04],
+                                               [0.06, -0.04]]) @ np.array([[c, s], [-s, c]])
+    gap, _ = distance_to_outline(np.column_stack([true, np.zeros(4)]), outline)
+    assert gap.max() <= 0.001
+    assert len(top_face_outline_W(np.zeros((H, W), bool), depth, K, X_WC)) == 0

@@ -121,3 +121,52 @@ def test_a_felt_region_far_from_the_checked_edge_is_left_out():
     only_crack = reconstruct_touch(crack, X_WE, X_EC)
     assert len(both.outline_W) > len(only_crack.outline_W)
     np.testing.assert_allclose(kept.outline_W, only_crack.outline_W)
+
+
+def _gap_distance_to_outline(touch, X_WC, offset, width, angle):
+    """Each outline point's distance (m) to the nearest wall line of a straight gap."""
+    normal_C = np.array([-np.sin(angle), np.cos(angle), 0.0])
+    normal_W = X_WC.rotation().multiply(normal_C)
+    across = (touch.outline_W - X_WC.multiply([0.0, 0.0, GELSIGHT.Z_c_m])) @ normal_W
+    return np.abs(np.abs(across - offset) - width / 2)
+
+
+def test_where_the_view_cuts_a_crack_the_cut_is_not_its_outline():
+    """A 2.4 mm crack crossing the whole view: the view's border cuts it at both ends; those cut
+    lines lie up to half its width from the walls and must not count as outline."""
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_EC = GELSIGHT.X_GC
+    offset, width, angle = 0.0, 0.0024, 0.2
+    touch = reconstruct_touch(_gap_mask(offset, width, angle), X_WE, X_EC)
+    pixel_m = GELSIGHT.view_width_m / GELSIGHT.image_width_px
+    gap = _gap_distance_to_outline(touch, X_WE @ X_EC, offset, width, angle)
+    assert gap.max() <= 1.5 * pixel_m
+    assert len(touch.outline_W) >= 1.9 * GELSIGHT.image_width_px   # both walls, across the view
+
+
+def test_a_felt_band_along_the_part_outline_is_left_out_a_crack_into_it_is_kept():
+    """The gel wrapping round the part's edge shows a band parallel to the edge; a crack running
+    towards the edge does not run along it. The outline is as the camera saw it: 1.5 mm off the true edge."""
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_EC = GELSIGHT.X_GC
+    X_WC = X_WE @ X_EC
+    band = _gap_mask(0.003, 0.002, 0.0)             # along the view's x, 3 mm to the side
+    crack = _gap_mask(0.0, 0.001, np.pi / 2 - 0.3)  # towards it, ending 1 mm short of it
+    K = webcam_K()
+    rows = np.arange(GELSIGHT.image_height_px)[:, None]
+    crack &= (rows - K[1, 2]) / K[1, 1] * GELSIGHT.Z_c_m < 0.001
+    edge_W = X_WC.multiply([0.0, 0.003 + 0.0015, GELSIGHT.Z_c_m])
+    # A big part whose +y side (in the webcam frame) runs along the band.
+    side_W = X_WC.rotation().multiply([1.0, 0.0, 0.0])
+    into_W = X_WC.rotation().multiply([0.0, -1.0, 0.0])
+    corners = np.array([edge_W - 0.1 * side_W, edge_W + 0.1 * side_W,
+                        edge_W + 0.1 * side_W + 0.2 * into_W, edge_W - 0.1 * side_W + 0.2 * into_W])
+    kept = reconstruct_touch(band | crack, X_WE, X_EC, part_outline_W=corners)
+    only_crack = reconstruct_touch(crack, X_WE, X_EC)
+    band_alone = reconstruct_touch(band, X_WE, X_EC, part_outline_W=corners)
+    assert len(band_alone.outline_W) == 0
+    assert len(reconstruct_touch(band, X_WE, X_EC).outline_W) > 0
+    np.testing.assert_allclose(kept.outline_W, only_crack.outline_W)
+    # A band along the outline but far inside the part is a crack parallel to the edge: kept.
+    far = corners + 0.006 * into_W
+    assert len(reconstruct_touch(band, X_WE, X_EC, part_outline_W=far).outline_W) > 0

@@ -160,6 +160,40 @@ out_dir: {tmp_path / 'run'}
     done = subprocess.run(command + ["--steps", "3"], capture_output=True, text=True, timeout=600)
     assert done.returncode == 0 and "resuming" in done.stdout and "at step 2" in done.stdout
     assert len((tmp_path / "run" / "log.jsonl").read_text().splitlines()) == 3
+    _, calibrated, extra = load_weights(tmp_path / "run" / "best.safetensors", "vision")
+    assert "mask threshold" in done.stdout
+    assert f"{calibrated.threshold:.2f}" in extra["threshold_val_iou"]
+
+
+class _FixedProbability(torch.nn.Module):
+    """Ignores the image: crack logit ``logit(p)`` per pixel of a fixed map."""
+
+    def __init__(self, probability: np.ndarray):
+        super().__init__()
+        p = torch.from_numpy(probability).float()
+        self.crack = torch.log(p / (1 - p))[None, None]
+
+    def forward(self, x):
+        return torch.cat([torch.zeros_like(self.crack), self.crack], dim=1)
+
+
+def test_threshold_is_chosen_on_validation_and_used_by_the_segmenter(tmp_path, small_model):
+    from drake_crack.vision.data import Sample
+    from drake_crack.vision.train import choose_threshold
+
+    probability = np.full((64, 64), 0.22)
+    probability[20:30] = 0.57          # over-painted sides, as a 10x crack weight gives
+    probability[23:27] = 0.88          # the crack
+    truth = probability > 0.8
+    sample = Sample("a", np.zeros((64, 64, 3), np.uint8), truth)
+    threshold, scores = choose_threshold(_FixedProbability(probability), [sample], None)
+    assert 0.57 <= threshold < 0.88 and scores[threshold] == pytest.approx(1.0)
+    assert scores[0.5] == pytest.approx(0.4)
+    path = save_weights(small_model, SegmentationModelConfig(
+        encoder="resnet18", decoder_channels=32, threshold=threshold), tmp_path / "w.safetensors",
+        "vision")
+    assert VisualCrackSegmenter(64, 64, weights_path=path)._threshold == threshold
+    assert VisualCrackSegmenter(64, 64, weights_path=path, threshold=0.3)._threshold == 0.3
 
 
 def test_learning_rate_is_a_plain_float_in_both_phases():

@@ -22,6 +22,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from drake_crack.planning.lifting import DepthError, LiftingParams, lift_pixels
+from drake_crack.planning.part_outline import OutlineParams, top_face_outline_W
 from drake_crack.planning.skeleton import KEY_END, merge_close_branch_points, prune_spurs, thin
 from drake_crack.station.gelsight import GELSIGHT
 
@@ -39,6 +40,7 @@ class PlanningParams:
     branch_merge_mm: float = 1.5
     min_isolated_edge_mm: float = 1.0
     lifting: LiftingParams = LiftingParams()
+    outline: OutlineParams = OutlineParams()
 
     @property
     def spacing_m(self) -> float:
@@ -72,6 +74,7 @@ class ContactPlan:
     edge_pixels: dict[int, np.ndarray] = field(default_factory=dict)    # (N, 2) row, col
     key_points: list[tuple[tuple[int, int], str]] = field(default_factory=list)
     skeleton: np.ndarray | None = None
+    part_outline_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # top face
     message: str = ""
     capture_time_s: float = float("nan")     # of the capture it was planned from (the system's)
 
@@ -88,6 +91,7 @@ class ContactPlan:
                           "edge": c.edge, "edges": list(c.edges), "pixel_rc": list(c.pixel_rc),
                           "kind": c.kind} for c in self.contacts],
             "edges": {str(k): np.round(v, 6).tolist() for k, v in self.edges.items()},
+            "part_outline_W": np.round(self.part_outline_W, 6).tolist(),
             "key_points": [{"pixel_rc": list(map(int, p)), "kind": k}
                            for p, k in self.key_points]}
 
@@ -163,7 +167,8 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
 
     skeleton, graph = prune_spurs(skeleton, world_length_mm, params.spur_prune_mm)
     graph = merge_close_branch_points(graph, world_length_mm, params.branch_merge_mm)
-    plan = ContactPlan(skeleton=skeleton)
+    plan = ContactPlan(skeleton=skeleton,
+                       part_outline_W=top_face_outline_W(mask, depth_m, K, X_WC, params.outline))
     keep = [i for i, (a, b) in enumerate(graph.edge_nodes)
             if not (graph.node_kind[a] == KEY_END and graph.node_kind[b] == KEY_END
                     and world_length_mm(graph.edges[i]) < params.min_isolated_edge_mm)]

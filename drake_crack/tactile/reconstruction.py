@@ -28,6 +28,7 @@ from skimage.morphology import skeletonize
 
 from scipy.spatial import cKDTree
 
+from drake_crack.planning.part_outline import distance_to_outline
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
 
 # Crack regions smaller than this (pixels) in a tactile mask are speckle, not cracks.
@@ -69,12 +70,46 @@ def pixels_to_webcam(pixels_rc: np.ndarray, geometry: GelSightGeometry = GELSIGH
     return (geometry.Z_c_m - depth_m) * (uv1 @ np.linalg.inv(K).T)
 
 
+def crack_boundary(mask: np.ndarray) -> np.ndarray:
+    """Crack pixels next to a non-crack pixel of the view (4-neighbourhood). Where the view's
+    border cuts a crack the cut is not the crack's edge: outside the image counts as crack, so
+    the cut line (up to a crack width from the real outline) stays out. The outline runs through
+    the outermost crack pixels; the edge lies half a pixel further out, below the resolution that
+    matters here."""
+    mask = np.asarray(mask, np.uint8)
+    inner = cv2.erode(mask, np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8),
+                      borderType=cv2.BORDER_CONSTANT, borderValue=1)
+    return mask.astype(bool) & ~inner.astype(bool)
+
+
+def lies_along_outline(region_W: np.ndarray, part_outline_W: np.ndarray, band_m: float,
+                       parallel_deg: float) -> bool:
+    """Whether a felt region (its world points) is the part's edge seen through an overhanging
+    pad: its points lie (median) within ``band_m`` of the outline and its long axis runs within
+    ``parallel_deg`` of the nearest side. A crack running towards the edge does not; one that
+    reaches the band merges with it into one region, which goes or stays whole, as its points
+    mostly lie."""
+    if len(region_W) < 2 or len(part_outline_W) < 3:
+        return False
+    gap, side = distance_to_outline(region_W, part_outline_W)
+    if np.median(gap) > band_m:
+        return False
+    xy = region_W[:, :2] - region_W[:, :2].mean(axis=0)
+    axis = np.linalg.eigh(xy.T @ xy)[1][:, -1]
+    along = np.median(np.abs(side @ axis))
+    return bool(along >= np.cos(np.radians(parallel_deg)))
+
+
 def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
                       geometry: GelSightGeometry = GELSIGHT,
                       press_force_N: float = 0.0, near_W: np.ndarray | None = None,
-                      association_m: float = 0.003) -> TouchReconstruction:
+                      association_m: float = 0.003, part_outline_W: np.ndarray | None = None,
+                      edge_band_m: float = 0.004, edge_parallel_deg: float = 20.0
+                      ) -> TouchReconstruction:
     """One touch; ``press_force_N`` = 0 is the paper's model (points on the undeformed gel).
-    ``near_W`` (N, 3): points of the visual edges this touch checks; None keeps every region."""
+    ``near_W`` (N, 3): points of the visual edges this touch checks; None keeps every region.
+    ``part_outline_W`` (K, 3): the part's top-face polygon as the camera saw it; regions lying
+    along it (``lies_along_outline``) are left out; None or empty keeps them."""
     mask = np.asarray(mask, bool)
     X_WC = X_WE @ X_EC
     depth = press_depth_m(press_force_N, geometry)
@@ -83,12 +118,17 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
     count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
     keep = np.zeros(count, bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= MIN_REGION_PX
-    if near_W is not None and len(near_W) and keep.any():
-        tree = cKDTree(np.asarray(near_W, float))
+    tree = cKDTree(np.asarray(near_W, float)) if near_W is not None and len(near_W) else None
+    has_outline = part_outline_W is not None and len(part_outline_W) >= 3
+    if (tree is not None or has_outline) and keep.any():
         for label in np.nonzero(keep)[0]:
             pixels = np.argwhere(labels == label)[::4].astype(float)
-            distance, _ = tree.query(to_world(pixels_to_webcam(pixels, geometry, depth)))
-            keep[label] = distance.min() <= association_m
+            points_W = to_world(pixels_to_webcam(pixels, geometry, depth))
+            if tree is not None:
+                keep[label] = tree.query(points_W)[0].min() <= association_m
+            if keep[label] and has_outline:
+                keep[label] = not lies_along_outline(points_W, part_outline_W, edge_band_m,
+                                                     edge_parallel_deg)
     mask = keep[labels]
     h, w = mask.shape
     corners = to_world(pixels_to_webcam(np.array([[-0.5, -0.5], [-0.5, w - 0.5],
@@ -97,10 +137,7 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
     if not mask.any():
         empty = np.zeros((0, 3))
         return TouchReconstruction(empty, empty, np.zeros(0), empty, corners)
-    contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
-    boundary = np.concatenate([c[:, 0, ::-1] for c in contours]).astype(float)   # (row, col)
-    # Contours run through the outermost crack pixels; the edge lies half a pixel further out,
-    # which is below the resolution that matters here and keeps the outline on crack pixels.
+    boundary = np.argwhere(crack_boundary(mask)).astype(float)   # (row, col)
     distance = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
     skeleton = skeletonize(mask)
     rows, cols = np.nonzero(skeleton)

@@ -6,7 +6,8 @@ Inputs ``contact_plan`` (ContactPlan), ``touch_log`` (TouchLog), ``tactile_resul
 verdict on every planned edge under both rejection rules, the visual mask refined by touch (the
 paper's: the rejected edges' pixels removed, under each rule), and the world-frame reconstruction
 from the touches' tactile masks through each touch's measured flange pose, each touch keeping
-only the crack regions near the visual edges it was sent to check. It is a pure function of its
+only the crack regions near the visual edges it was sent to check and not lying along the part's
+outline (the plan's ``part_outline_W``, from the camera's depth). It is a pure function of its
 inputs, which change only when a touch ends.
 
 Repainting touched footprints of the visual mask from the tactile masks was tried and left out:
@@ -77,7 +78,9 @@ def make_report(plan: ContactPlan, log: TouchLog, results: TactileResults, X_EC:
     report.reconstruction = merge([
         reconstruct_touch(by_index[r.index].mask, RigidTransform(r.X_WE), X_EC,
                           press_force_N=r.press_force_N, near_W=_checked_edges_W(r, plan),
-                          association_m=params.association_m)
+                          association_m=params.association_m,
+                          part_outline_W=plan.part_outline_W, edge_band_m=params.edge_band_m,
+                          edge_parallel_deg=params.edge_parallel_deg)
         for r in log.records if r.index in by_index and _supports_a_crack(
             r, by_index[r.index], plan, report.rejected, params)])
     if visual_mask is not None:

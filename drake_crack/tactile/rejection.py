@@ -23,6 +23,11 @@ class RejectionParams:
     # A felt crack region with no pixel this near (m) the visual edge the touch was sent to check
     # is something else: a part edge under an overhanging pad. Hand-eye error is ~2 mm.
     association_m: float = 0.003
+    # A felt region lying along the part outline the camera saw (median within this band, its
+    # long axis within this angle of the side) is that edge: the band covers the hand-eye error
+    # and the gel's wrap round the edge (≈ 2 mm each).
+    edge_band_m: float = 0.004
+    edge_parallel_deg: float = 20.0
 
 
 @dataclass(frozen=True)

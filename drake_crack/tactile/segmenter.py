@@ -45,11 +45,13 @@ class TactileSegmentation:
 
     def __init__(self, weights_path: str | Path = DEFAULT_TACTILE_WEIGHTS,
                  model: torch.nn.Module | None = None, input_scale: float = 1.0,
-                 threshold: float = 0.5, precision: str = "auto"):
+                 threshold: float | None = None, precision: str = "auto"):
         if model is None:
             model, config, _ = load_weights(weights_path, "tactile")
             input_scale = config.input_scale
-        self.model, self.input_scale, self.threshold = model, input_scale, threshold
+            threshold = config.threshold if threshold is None else threshold
+        self.model, self.input_scale = model, input_scale
+        self.threshold = 0.5 if threshold is None else threshold
         self.autocast = resolve_precision(precision)
 
     def segment(self, image: np.ndarray) -> np.ndarray:

@@ -39,6 +39,10 @@ class SegmentationModelConfig:
     decoder_channels: int = 128
     crack_class_weight: float = 10.0
     input_scale: float = 1.0       # images are resized by this before the network
+    # Crack where the probability exceeds this. The crack-class weight pushes probabilities up
+    # (at weight w the loss's optimum is w·p / (w·p + 1 − p)), so 0.5 over-paints; training
+    # ends by choosing it on the validation set (``vision.train.calibrate_threshold``).
+    threshold: float = 0.5
 
 
 PAPER_VISION = SegmentationModelConfig(encoder="resnet101", output_stride=8,

@@ -35,19 +35,21 @@ class VisualSegmentation:
 class VisualCrackSegmenter(LeafSystem):
     """Input ``rgb_image`` (ImageRgba8U). Outputs ``crack_probability`` (numpy (H, W) float32)
     and ``crack_mask`` (numpy (H, W) bool), both from the latest capture; ``segmentation``
-    (VisualSegmentation) carries both with the capture time."""
+    (VisualSegmentation) carries both with the capture time. ``threshold`` None: the weights
+    file's calibrated one (0.5 for a model given directly)."""
 
     def __init__(self, width: int, height: int, model: torch.nn.Module | None = None,
-                 weights_path: str | Path = DEFAULT_VISION_WEIGHTS, threshold: float = 0.5,
+                 weights_path: str | Path = DEFAULT_VISION_WEIGHTS, threshold: float | None = None,
                  precision: str = "auto", capture_period_s: float | None = None,
                  input_scale: float = 1.0):
         super().__init__()
         if model is None:
             model, config, _ = load_weights(weights_path, "vision")
             input_scale = config.input_scale
+            threshold = config.threshold if threshold is None else threshold
         self._model = model
         self._input_scale = input_scale
-        self._threshold = threshold
+        self._threshold = 0.5 if threshold is None else threshold
         self._autocast = resolve_precision(precision)
         self.inference_count = 0
         self._rgb = self.DeclareAbstractInputPort("rgb_image",

@@ -8,6 +8,8 @@ The run folder keeps ``checkpoint.pt`` (model, optimiser, step, best score; load
 ``weights_only=True``) every ``checkpoint_every`` steps, ``best.safetensors`` (the best validation
 IoU so far), ``log.jsonl`` (one line per validation) and ``config.yaml``. Re-running with the same
 ``out_dir`` resumes from the checkpoint and reproduces the same batches (they are seeded by step).
+Training ends by choosing the mask threshold on the whole validation split
+(``calibrate_threshold``), stored in ``best.safetensors``' config.
 
 No ``from __future__ import annotations``: ``yaml_load_typed`` needs real field types.
 """
@@ -27,8 +29,8 @@ from tqdm import tqdm
 from drake_crack.vision import metrics
 from drake_crack.vision.data import (CropConfig, CropSampler, Sample, load_folder, rescale,
                                      split_by_stem)
-from drake_crack.vision.model import (SegmentationModelConfig, build_model, predict_probability,
-                                      resolve_precision, save_weights)
+from drake_crack.vision.model import (SegmentationModelConfig, build_model, load_weights,
+                                      predict_probability, resolve_precision, save_weights)
 
 
 @dataclass
@@ -95,6 +97,39 @@ def validate_model(model: torch.nn.Module, samples: list[Sample],
     pred, truth = np.concatenate(preds), np.concatenate(truths)
     return {"iou": metrics.iou(pred, truth), "f1": metrics.f1(pred, truth),
             "pix_acc": metrics.pixel_accuracy(pred, truth)}
+
+
+THRESHOLD_CANDIDATES = tuple(np.round(np.arange(0.05, 0.96, 0.05), 2))
+
+
+def choose_threshold(model: torch.nn.Module, samples: list[Sample], autocast_dtype,
+                     input_scale: float = 1.0) -> tuple[float, dict[float, float]]:
+    """The candidate threshold with the best pooled crack IoU on ``samples``, and every
+    candidate's IoU."""
+    probabilities, truths = [], []
+    with torch.no_grad():
+        for s in samples:
+            probabilities.append(predict_probability(model, s.rgb, autocast_dtype,
+                                                     input_scale).ravel())
+            truths.append(s.mask.ravel())
+    probability, truth = np.concatenate(probabilities), np.concatenate(truths)
+    scores = {float(t): metrics.iou(probability > t, truth) for t in THRESHOLD_CANDIDATES}
+    return max(scores, key=scores.get), scores
+
+
+def calibrate_threshold(weights_path: str | Path, config: TrainConfig) -> float:
+    """Sets the weights file's mask threshold to the best one on ``config``'s validation split
+    (the same split training used; never the test structures) and rewrites the file."""
+    model, model_config, extra = load_weights(weights_path, config.kind)
+    samples = _load_samples(config)
+    _, val_set = split_by_stem(samples, config.val_fraction, config.seed)
+    threshold, scores = choose_threshold(model, val_set, resolve_precision(config.precision),
+                                         model_config.input_scale)
+    extra["threshold_val_iou"] = {f"{t:.2f}": round(v, 4) for t, v in scores.items()}
+    extra["threshold_val_images"] = len(val_set)
+    save_weights(model, dataclasses.replace(model_config, threshold=threshold), weights_path,
+                 config.kind, extra=extra)
+    return threshold
 
 
 def train(config: TrainConfig) -> Path:
@@ -169,7 +204,11 @@ def train(config: TrainConfig) -> Path:
         if step % config.checkpoint_every == 0 or step == config.steps:
             save_checkpoint()
     bar.close()
-    return out / "best.safetensors"
+    best = out / "best.safetensors"
+    threshold = calibrate_threshold(best, config)
+    print(f"mask threshold {threshold:.2f} (best validation IoU of {THRESHOLD_CANDIDATES[0]}–"
+          f"{THRESHOLD_CANDIDATES[-1]})")
+    return best
 
 
 def with_overrides(config: TrainConfig, **changes) -> TrainConfig:

@@ -1,0 +1,84 @@
+"""The part's top face from the RGB-D depth: a rectangle in the world (metres).
+
+The active method sends the pad along visual cracks; where a crack runs to the part's edge the
+pad hangs over that edge, and the gel wrapping round it looks like a crack wall. The passive
+raster knows the part it scans; the active method learns it from the camera: depth pixels are
+lifted to the world through the believed camera pose, the top face is the level the visual
+crack pixels' surroundings lie on (within ``level_tolerance_m``; the crack pixels themselves
+may see into the gap), its connected region around them (cracks closed) is fitted with the minimum-area rectangle. Parts are boxes here (``StructureSpec``); a
+non-rectangular top would need the region's contour instead. The outline carries the hand-eye
+error of the camera (≈ 1–2 mm at the part), which is why its users test bands, not lines.
+Pure functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from pydrake.math import RigidTransform
+
+
+@dataclass(frozen=True)
+class OutlineParams:
+    level_tolerance_m: float = 0.003    # top-face pixels: within this of the cracks' level
+    close_px: int = 9                   # closes cracks and dropouts in the top-face region
+    ring_px: tuple[int, int] = (5, 15)  # the cracks' surroundings: this far from a crack pixel
+
+
+def lift_to_world(depth_m: np.ndarray, K: np.ndarray, X_WC: RigidTransform) -> np.ndarray:
+    """(H, W, 3) world points of every depth pixel (NaN where the depth is missing)."""
+    h, w = depth_m.shape
+    cols, rows = np.meshgrid(np.arange(w), np.arange(h))
+    z = np.asarray(depth_m, float)
+    p_C = np.stack([(cols - K[0, 2]) / K[0, 0] * z, (rows - K[1, 2]) / K[1, 1] * z, z], axis=-1)
+    R, p = X_WC.rotation().matrix(), X_WC.translation()
+    return p_C @ R.T + p
+
+
+def top_face_outline_W(crack_mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray,
+                       X_WC: RigidTransform, params: OutlineParams = OutlineParams()
+                       ) -> np.ndarray:
+    """(4, 3) corners of the top face that carries ``crack_mask``'s pixels, in order round the
+    rectangle; (0, 3) when the mask is empty or no depth supports it."""
+    p_W = lift_to_world(depth_m, K, X_WC)
+    valid = np.isfinite(p_W[..., 2])
+    on_crack = np.asarray(crack_mask, bool) & valid
+    if not on_crack.any():
+        return np.zeros((0, 3))
+    near, far = (cv2.dilate(on_crack.astype(np.uint8), cv2.getStructuringElement(
+        cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))).astype(bool) for r in params.ring_px)
+    ring = far & ~near & valid
+    if not ring.any():
+        return np.zeros((0, 3))
+    level = float(np.median(p_W[..., 2][ring]))
+    with np.errstate(invalid="ignore"):
+        face = valid & (np.abs(p_W[..., 2] - level) <= params.level_tolerance_m)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (params.close_px, params.close_px))
+    face = cv2.morphologyEx((face | on_crack).astype(np.uint8), cv2.MORPH_CLOSE, kernel)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(face, 8)
+    hits = np.bincount(labels[on_crack], minlength=count)
+    hits[0] = 0
+    region = (labels == int(np.argmax(hits))) & valid
+    xy = p_W[region][:, :2].astype(np.float32)
+    if len(xy) < 3:
+        return np.zeros((0, 3))
+    corners = cv2.boxPoints(cv2.minAreaRect(xy))
+    return np.column_stack([corners, np.full(4, level)])
+
+
+def distance_to_outline(points_W: np.ndarray, outline_W: np.ndarray
+                        ) -> tuple[np.ndarray, np.ndarray]:
+    """Horizontal distance (m) of each point to the nearest side of the outline polygon, and
+    that side's unit direction (N, 2). Inside or outside alike: both are near the edge."""
+    a = outline_W[:, :2]
+    b = np.roll(a, -1, axis=0)
+    d = b - a
+    length2 = np.maximum(np.einsum("kj,kj->k", d, d), 1e-18)
+    q = np.asarray(points_W, float)[:, None, :2]
+    t = np.clip(np.einsum("nkj,kj->nk", q - a[None], d) / length2, 0.0, 1.0)
+    gap = np.linalg.norm(q - (a[None] + t[..., None] * d[None]), axis=2)
+    side = np.argmin(gap, axis=1)
+    direction = d[side] / np.sqrt(length2[side])[:, None]
+    return gap[np.arange(len(q)), side], direction
