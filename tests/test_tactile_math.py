@@ -170,3 +170,55 @@ def test_a_felt_band_along_the_part_outline_is_left_out_a_crack_into_it_is_kept(
     # A band along the outline but far inside the part is a crack parallel to the edge: kept.
     far = corners + 0.006 * into_W
     assert len(reconstruct_touch(band, X_WE, X_EC, part_outline_W=far).outline_W) > 0
+
+
+def test_a_touch_that_felt_only_the_part_edge_counts_as_empty_in_the_system():
+    """A painted fake ending at the part's edge: two touches feel nothing, the third (pad over
+    the edge) shows the edge as a band. With the plan's part outline the edge is rejected by the
+    paper's rule (three empty touches) and nothing is reconstructed; without it, it is kept."""
+    from pydrake.common.value import AbstractValue
+
+    from drake_crack.motion.touch_log import TouchLog, TouchRecord
+    from drake_crack.planning.contacts import Contact, ContactPlan
+    from drake_crack.tactile.reconstructor import TactileReconstructor
+    from drake_crack.tactile.segmenter import TactileResult, TactileResults
+    from drake_crack.vision.segmenter import VisualSegmentation
+
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_WC = X_WE @ GELSIGHT.X_GC
+    side_W = X_WC.rotation().multiply([1.0, 0.0, 0.0])
+    into_W = X_WC.rotation().multiply([0.0, -1.0, 0.0])
+    edge_W = X_WC.multiply([0.0, 0.0045, GELSIGHT.Z_c_m])
+    corners = np.array([edge_W - 0.1 * side_W, edge_W + 0.1 * side_W,
+                        edge_W + 0.1 * side_W + 0.2 * into_W, edge_W - 0.1 * side_W + 0.2 * into_W])
+    fake_W = np.array([X_WC.multiply([0.0, y, GELSIGHT.Z_c_m]) for y in (-0.02, 0.004)])
+    contacts = [Contact(p_W=fake_W[0] + k * (fake_W[1] - fake_W[0]) / 2, R_W=np.eye(3), edge=0,
+                        edges=(0,), pixel_rc=(0, k), kind="interior") for k in range(3)]
+    empty = np.zeros((GELSIGHT.image_height_px, GELSIGHT.image_width_px), bool)
+    masks = [empty, empty, _gap_mask(0.0035, 0.002, 0.0)]
+    records = tuple(TouchRecord(
+        index=k, target_id=k, edge=0, label="interior", reason="force_threshold", force_N=6.0,
+        t_start_s=0, t_contact_s=0, t_end_s=0, wall_s=0, q=np.zeros(6),
+        X_WE=X_WE.GetAsMatrix4(), X_WF_target=X_WE.GetAsMatrix4(), wrench_W=np.zeros(6),
+        image=np.zeros((2, 2, 3), np.uint8), press_force_N=6.0) for k in range(3))
+    results = TactileResults(tuple(TactileResult(k, m, float(m.mean()))
+                                   for k, m in enumerate(masks)))
+
+    def report(outline):
+        plan = ContactPlan(contacts=contacts, edges={0: fake_W},
+                           edge_pixels={0: np.array([[0, 0], [0, 1], [0, 2]])},
+                           part_outline_W=outline)
+        system = TactileReconstructor()
+        context = system.CreateDefaultContext()
+        for name, value in [("contact_plan", plan), ("touch_log", TouchLog(records)),
+                            ("tactile_results", results), ("X_EC", GELSIGHT.X_GC),
+                            ("segmentation", VisualSegmentation(np.zeros((4, 4), np.float32),
+                                                                np.zeros((4, 4), bool), 0.0))]:
+            system.GetInputPort(name).FixValue(context, AbstractValue.Make(value))
+        return system.GetOutputPort("tactile_report").Eval(context)
+
+    with_outline = report(corners)
+    assert with_outline.verdicts[0].rejected_paper and with_outline.rejected == {0}
+    assert len(with_outline.reconstruction.outline_W) == 0
+    without = report(np.zeros((0, 3)))
+    assert not without.verdicts[0].rejected_paper and len(without.reconstruction.outline_W) > 0

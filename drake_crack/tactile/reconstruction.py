@@ -9,12 +9,15 @@ stiffness (``GelSightGeometry.gel_stiffness_N_per_m``), and Z = Z_c − δ. It g
 through the touch's measured flange pose and the believed webcam mounting:
 P_W = X_WE · X_EC · P_C.
 
-Per touch the mask gives its boundary (the crack outline) and its skeleton with the local width
+Per touch the mask gives its boundary (the crack outline; where the view's border cuts a crack,
+the cut is not outline) and its skeleton with the local width
 (twice the distance from the skeleton to the boundary, in gel-plane pixels of 14 mm / 640). All
 touches are merged into world points; ``crack_polylines`` orders an edge's centreline points along
 the planned edge. A pad that hangs over the part's edge may show that edge as crack-like; given
 the visual edges the touch was sent to check (``near_W``), crack regions with no pixel within
-``association_m`` of them are left out. Pure functions.
+``association_m`` of them are left out, and so are regions lying along the part's outline as the
+camera saw it (``lies_along_outline``; the outline is the plan's, from the depth image).
+Pure functions.
 """
 
 from __future__ import annotations
@@ -100,21 +103,19 @@ def lies_along_outline(region_W: np.ndarray, part_outline_W: np.ndarray, band_m:
     return bool(along >= np.cos(np.radians(parallel_deg)))
 
 
-def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
-                      geometry: GelSightGeometry = GELSIGHT,
-                      press_force_N: float = 0.0, near_W: np.ndarray | None = None,
-                      association_m: float = 0.003, part_outline_W: np.ndarray | None = None,
-                      edge_band_m: float = 0.004, edge_parallel_deg: float = 20.0
-                      ) -> TouchReconstruction:
-    """One touch; ``press_force_N`` = 0 is the paper's model (points on the undeformed gel).
-    ``near_W`` (N, 3): points of the visual edges this touch checks; None keeps every region.
-    ``part_outline_W`` (K, 3): the part's top-face polygon as the camera saw it; regions lying
-    along it (``lies_along_outline``) are left out; None or empty keeps them."""
+def crack_regions(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
+                  geometry: GelSightGeometry = GELSIGHT, press_force_N: float = 0.0,
+                  near_W: np.ndarray | None = None, association_m: float = 0.003,
+                  part_outline_W: np.ndarray | None = None, edge_band_m: float = 0.004,
+                  edge_parallel_deg: float = 20.0) -> np.ndarray:
+    """The tactile mask's regions that are cracks: not speckle (``MIN_REGION_PX``), within
+    ``association_m`` of ``near_W`` (N, 3; the visual edges the touch checks, None: any) and not
+    lying along ``part_outline_W`` (K, 3; the part's top face as the camera saw it, None or
+    empty: no test; ``lies_along_outline``)."""
     mask = np.asarray(mask, bool)
     X_WC = X_WE @ X_EC
     depth = press_depth_m(press_force_N, geometry)
     R, p = X_WC.rotation().matrix(), X_WC.translation()
-    to_world = lambda pc: pc @ R.T + p  # noqa: E731 - a two-line transform
     count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
     keep = np.zeros(count, bool)
     keep[1:] = stats[1:, cv2.CC_STAT_AREA] >= MIN_REGION_PX
@@ -123,13 +124,29 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
     if (tree is not None or has_outline) and keep.any():
         for label in np.nonzero(keep)[0]:
             pixels = np.argwhere(labels == label)[::4].astype(float)
-            points_W = to_world(pixels_to_webcam(pixels, geometry, depth))
+            points_W = pixels_to_webcam(pixels, geometry, depth) @ R.T + p
             if tree is not None:
                 keep[label] = tree.query(points_W)[0].min() <= association_m
             if keep[label] and has_outline:
                 keep[label] = not lies_along_outline(points_W, part_outline_W, edge_band_m,
                                                      edge_parallel_deg)
-    mask = keep[labels]
+    return keep[labels]
+
+
+def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
+                      geometry: GelSightGeometry = GELSIGHT,
+                      press_force_N: float = 0.0, near_W: np.ndarray | None = None,
+                      association_m: float = 0.003, part_outline_W: np.ndarray | None = None,
+                      edge_band_m: float = 0.004, edge_parallel_deg: float = 20.0
+                      ) -> TouchReconstruction:
+    """One touch, from its ``crack_regions``; ``press_force_N`` = 0 is the paper's model
+    (points on the undeformed gel)."""
+    mask = crack_regions(mask, X_WE, X_EC, geometry, press_force_N, near_W, association_m,
+                         part_outline_W, edge_band_m, edge_parallel_deg)
+    X_WC = X_WE @ X_EC
+    depth = press_depth_m(press_force_N, geometry)
+    R, p = X_WC.rotation().matrix(), X_WC.translation()
+    to_world = lambda pc: pc @ R.T + p  # noqa: E731 - a two-line transform
     h, w = mask.shape
     corners = to_world(pixels_to_webcam(np.array([[-0.5, -0.5], [-0.5, w - 0.5],
                                                   [h - 0.5, w - 0.5], [h - 0.5, -0.5]]),

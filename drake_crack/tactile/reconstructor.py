@@ -7,7 +7,8 @@ verdict on every planned edge under both rejection rules, the visual mask refine
 paper's: the rejected edges' pixels removed, under each rule), and the world-frame reconstruction
 from the touches' tactile masks through each touch's measured flange pose, each touch keeping
 only the crack regions near the visual edges it was sent to check and not lying along the part's
-outline (the plan's ``part_outline_W``, from the camera's depth). It is a pure function of its
+outline (the plan's ``part_outline_W``, from the camera's depth) — which also do not count as
+crack in the rejection rules. It is a pure function of its
 inputs, which change only when a touch ends.
 
 Repainting touched footprints of the visual mask from the tactile masks was tried and left out:
@@ -29,10 +30,11 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_crack.motion.touch_log import TouchLog
 from drake_crack.planning.contacts import ContactPlan
-from drake_crack.tactile.reconstruction import Reconstruction, merge, reconstruct_touch
+from drake_crack.tactile.reconstruction import (Reconstruction, crack_regions, merge,
+                                                reconstruct_touch)
 from drake_crack.tactile.rejection import (EdgeVerdict, RejectionParams, edge_crack_fractions,
                                            judge_edges, refine_mask)
-from drake_crack.tactile.segmenter import TactileResults
+from drake_crack.tactile.segmenter import TactileResult, TactileResults
 from drake_crack.vision.segmenter import VisualSegmentation
 
 
@@ -69,10 +71,25 @@ def _checked_edges_W(record, plan: ContactPlan) -> np.ndarray | None:
     return np.concatenate(edges) if edges else None
 
 
+def _off_the_outline(record, result: TactileResult, plan: ContactPlan, X_EC: RigidTransform,
+                     params: RejectionParams) -> TactileResult:
+    """The result less the regions lying along the part's outline: a touch that felt only the
+    part's edge (a visual edge ending there, the pad hanging over) felt no crack."""
+    if len(plan.part_outline_W) < 3 or not result.mask.any():
+        return result
+    mask = crack_regions(result.mask, RigidTransform(record.X_WE), X_EC,
+                         press_force_N=record.press_force_N, part_outline_W=plan.part_outline_W,
+                         edge_band_m=params.edge_band_m,
+                         edge_parallel_deg=params.edge_parallel_deg)
+    return TactileResult(result.index, mask, float(mask.mean()))
+
+
 def make_report(plan: ContactPlan, log: TouchLog, results: TactileResults, X_EC: RigidTransform,
                 visual_mask: np.ndarray | None,
                 params: RejectionParams = RejectionParams()) -> TactileReport:
-    by_index = results.by_index()
+    raw = results.by_index()
+    by_index = {r.index: _off_the_outline(r, raw[r.index], plan, X_EC, params)
+                for r in log.records if r.index in raw}
     verdicts = judge_edges(edge_crack_fractions(plan, log.records, by_index), params)
     report = TactileReport(verdicts=verdicts)
     report.reconstruction = merge([
