@@ -237,3 +237,47 @@ def test_gel_stiffness_calibration_matches_the_simulated_gel():
                          for i in range(mesh.num_elements()))
         forces.append(force / depth)
     assert np.mean(forces) == pytest.approx(gelsight.GELSIGHT.gel_stiffness_N_per_m, rel=0.1)
+
+
+def test_rendered_pixels_line_up_with_labels_drawn_from_the_intrinsics():
+    """A yawed box face rendered by the scene camera covers the pixels ``polygon_mask`` draws
+    from the scenario's K (OpenCV convention: pixel c centred at u = c). Drake's renderer centres
+    pixels half a pixel further; uncorrected, labels and lifting sat 0.5 px off the image."""
+    from pydrake.geometry import (Box, GeometryInstance, MakeRenderEngineVtk, PerceptionProperties,
+                                  RenderEngineVtkParams, RenderLabel, SceneGraph)
+    from pydrake.math import RigidTransform, RotationMatrix
+    from pydrake.systems.framework import DiagramBuilder
+    from pydrake.systems.sensors import RgbdSensor
+
+    from drake_crack.station.renderers import SCENE_RENDERER
+    from drake_crack.station.station import _camera_cores
+
+    camera = load_scenario().camera
+    builder = DiagramBuilder()
+    scene_graph = builder.AddSystem(SceneGraph())
+    scene_graph.AddRenderer(SCENE_RENDERER, MakeRenderEngineVtk(RenderEngineVtkParams()))
+    source = scene_graph.RegisterSource("test")
+    X_WS = RigidTransform(RotationMatrix.MakeZRotation(0.37), [0.004, -0.003, 0.5])
+    half = (0.06, 0.04)
+    box = GeometryInstance(X_WS @ RigidTransform([0, 0, 0.005]), Box(2 * half[0], 2 * half[1],
+                                                                      0.01), "box")
+    properties = PerceptionProperties()
+    properties.AddProperty("label", "id", RenderLabel(1))
+    box.set_perception_properties(properties)
+    scene_graph.RegisterAnchoredGeometry(source, box)
+    _, depth_camera = _camera_cores(camera)
+    sensor = builder.AddSystem(RgbdSensor(scene_graph.world_frame_id(), RigidTransform(),
+                                          depth_camera))
+    builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())
+    diagram = builder.Build()
+    context = diagram.CreateDefaultContext()
+    depth = sensor.depth_image_32F_output_port().Eval(
+        sensor.GetMyContextFromRoot(context)).data[..., 0]
+    rendered = np.isfinite(depth) & (depth < 1.0)
+    sx, sy = half
+    drawn = polygon_mask([{"exterior": [[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]],
+                           "interiors": []}], X_WS, camera.K(), rendered.shape)
+    perimeter_px = cv2.countNonZero(cv2.morphologyEx(drawn.astype(np.uint8), cv2.MORPH_GRADIENT,
+                                                     np.ones((3, 3), np.uint8)))
+    assert rendered.sum() > 10000
+    assert (rendered ^ drawn).sum() <= 0.02 * perimeter_px

@@ -1,6 +1,7 @@
 """The contact plan drawn over the camera image, like the paper's Fig. 1: the visual mask
 (translucent blue), its skeleton (yellow), key points (red), contacts (green) with the sensor's
-footprint (the 14 × 10.5 mm view, projected through the believed camera pose)."""
+footprint (the 14 × 10.5 mm view, projected through the believed camera pose), and the part's
+top-face outline estimated from depth (magenta)."""
 
 from __future__ import annotations
 
@@ -24,6 +25,9 @@ def plan_overlay(rgb: np.ndarray, mask: np.ndarray, plan: ContactPlan, K: np.nda
     if plan.skeleton is not None:
         image[plan.skeleton] = (0, 230, 255)
     X_CW = X_WC.inverse()
+    if len(plan.part_outline_W) >= 3:
+        uv = project_points(X_CW.multiply(np.asarray(plan.part_outline_W).T).T, K)
+        cv2.polylines(image, [np.round(uv).astype(np.int32)], True, (255, 0, 255), 1, cv2.LINE_AA)
     half = np.array([params.view_length_m, params.view_width_m]) / 2
     corners = np.array([[-1, -1], [1, -1], [1, 1], [-1, 1]]) * half
     for contact in plan.contacts:

@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-import cv2
 import numpy as np
 from pydrake.math import RigidTransform
+from skimage.draw import polygon as draw_polygon
 
 
 def project_points(p_CP: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -21,19 +21,20 @@ def polygon_mask(polygons_S: list[dict], X_CS: RigidTransform, K: np.ndarray,
 
     With ``plane_depth_m`` the points are first moved along the optical axis onto the plane
     z_C = plane_depth_m (an orthographic projection onto it): the GelSight height map's pixel
-    grid, which is indexed by gel-plane point at Z_c."""
-    shift = 4
-    canvas = np.zeros(shape, np.uint8)
+    grid, which is indexed by gel-plane point at Z_c.
+
+    A pixel is in the mask when its centre (u = column, v = row: OpenCV's convention) lies inside
+    a polygon. ``cv2.fillPoly`` is not that: it rounds vertices to whole pixels and fills every
+    pixel the outline passes through, which grows a polygon by about half a pixel all round (a
+    2-pixel crack drawn 3 wide)."""
+    canvas = np.zeros(shape, bool)
     for polygon in polygons_S:
-        rings = [polygon["exterior"], *polygon["interiors"]]
-        pixels = []
-        for ring in rings:
+        for k, ring in enumerate([polygon["exterior"], *polygon["interiors"]]):
             ring = np.asarray(ring, float)
             p_C = X_CS.multiply(np.column_stack([ring, np.zeros(len(ring))]).T).T
             if plane_depth_m is not None:
                 p_C[:, 2] = plane_depth_m
-            pixels.append(np.round(project_points(p_C, K) * (1 << shift)).astype(np.int32))
-        cv2.fillPoly(canvas, [pixels[0]], 1, shift=shift)
-        if len(pixels) > 1:
-            cv2.fillPoly(canvas, pixels[1:], 0, shift=shift)
-    return canvas.astype(bool)
+            uv = project_points(p_C, K)
+            rows, cols = draw_polygon(uv[:, 1], uv[:, 0], shape)
+            canvas[rows, cols] = k == 0
+    return canvas

@@ -116,10 +116,18 @@ def _light(config) -> LightParameter:
                           color=Rgba(*config.color, 1.0))
 
 
+# The scenario's intrinsics follow OpenCV's convention (a real camera's calibration; pixel
+# (r, c) is centred at u = c, v = r), which the labels, lifting and projections use. Drake's
+# renderer centres pixel c at u = c + 0.5 for the principal point it is given; without this the
+# rendered image sat half a pixel up-left of everything computed from K.
+RENDER_PIXEL_CENTRE_PX = 0.5
+
+
 def _camera_cores(camera: CameraConfig) -> tuple[ColorRenderCamera, DepthRenderCamera]:
     info = CameraInfo(width=camera.width, height=camera.height, focal_x=camera.focal_x_px,
-                      focal_y=camera.focal_y_px, center_x=camera.center_x_px,
-                      center_y=camera.center_y_px)
+                      focal_y=camera.focal_y_px,
+                      center_x=camera.center_x_px + RENDER_PIXEL_CENTRE_PX,
+                      center_y=camera.center_y_px + RENDER_PIXEL_CENTRE_PX)
     core = RenderCameraCore(SCENE_RENDERER, info,
                             ClippingRange(camera.clipping_near_m, camera.clipping_far_m),
                             RigidTransform())

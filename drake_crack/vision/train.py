@@ -99,7 +99,7 @@ def validate_model(model: torch.nn.Module, samples: list[Sample],
             "pix_acc": metrics.pixel_accuracy(pred, truth)}
 
 
-THRESHOLD_CANDIDATES = tuple(np.round(np.arange(0.05, 0.96, 0.05), 2))
+THRESHOLD_CANDIDATES = tuple(np.round(np.r_[np.arange(0.05, 0.951, 0.05), 0.96, 0.97, 0.98, 0.99], 2))
 
 
 def choose_threshold(model: torch.nn.Module, samples: list[Sample], autocast_dtype,
