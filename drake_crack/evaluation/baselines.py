@@ -17,16 +17,14 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from drake_crack.planning.lifting import lift_pixels
+from drake_crack.planning.part_outline import lift_to_world
 
 
 def vision_points(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray,
                   X_WC: RigidTransform) -> np.ndarray:
-    rows, cols = np.nonzero(np.asarray(mask, bool))
-    z = depth_m[rows, cols].astype(float)
-    ok = np.isfinite(z) & (z > 0)
-    rows, cols, z = rows[ok], cols[ok], z[ok]
-    p_C = np.column_stack([(cols - K[0, 2]) / K[0, 0] * z, (rows - K[1, 2]) / K[1, 1] * z, z])
-    return X_WC.multiply(p_C.T).T if len(p_C) else np.zeros((0, 3))
+    with np.errstate(invalid="ignore"):
+        keep = np.asarray(mask, bool) & np.isfinite(depth_m) & (depth_m > 0)
+    return lift_to_world(depth_m, K, X_WC)[keep].reshape(-1, 3)
 
 
 def aligned_vision_points(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray,

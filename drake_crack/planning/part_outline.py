@@ -57,7 +57,7 @@ def top_face_outline_W(crack_mask: np.ndarray, depth_m: np.ndarray, K: np.ndarra
         face = valid & (np.abs(p_W[..., 2] - level) <= params.level_tolerance_m)
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (params.close_px, params.close_px))
     face = cv2.morphologyEx((face | on_crack).astype(np.uint8), cv2.MORPH_CLOSE, kernel)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(face, 8)
+    count, labels = cv2.connectedComponents(face, connectivity=8)
     hits = np.bincount(labels[on_crack], minlength=count)
     hits[0] = 0
     region = (labels == int(np.argmax(hits))) & valid

@@ -88,6 +88,7 @@ def make_report(plan: ContactPlan, log: TouchLog, results: TactileResults, X_EC:
                 visual_mask: np.ndarray | None,
                 params: RejectionParams = RejectionParams()) -> TactileReport:
     raw = results.by_index()
+    # Masks less the part's edge, once per touch; the reconstruction below starts from them.
     by_index = {r.index: _off_the_outline(r, raw[r.index], plan, X_EC, params)
                 for r in log.records if r.index in raw}
     verdicts = judge_edges(edge_crack_fractions(plan, log.records, by_index), params)
@@ -95,9 +96,7 @@ def make_report(plan: ContactPlan, log: TouchLog, results: TactileResults, X_EC:
     report.reconstruction = merge([
         reconstruct_touch(by_index[r.index].mask, RigidTransform(r.X_WE), X_EC,
                           press_force_N=r.press_force_N, near_W=_checked_edges_W(r, plan),
-                          association_m=params.association_m,
-                          part_outline_W=plan.part_outline_W, edge_band_m=params.edge_band_m,
-                          edge_parallel_deg=params.edge_parallel_deg)
+                          association_m=params.association_m)
         for r in log.records if r.index in by_index and _supports_a_crack(
             r, by_index[r.index], plan, report.rejected, params)])
     if visual_mask is not None:
