@@ -45,6 +45,7 @@ arm: !SimUr5
 planner:
   spacing_fraction: 0.8            # paper: d = 4/5 of the GelSight view length
   spur_prune_mm: 2.0
+  depth_inlier_mm: 2.0             # depth this far off a window's plane is another surface
 motion:
   max_velocity_rad_s: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
   max_acceleration_rad_s2: [2.0, 2.0, 2.0, 3.0, 3.0, 3.0]

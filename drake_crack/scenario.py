@@ -257,7 +257,9 @@ class PlannerConfig:
     ``spacing_fraction`` × the GelSight view length; skeleton spurs shorter than
     ``spur_prune_mm`` are pruned; branch points closer than ``branch_merge_mm`` are one crossing;
     isolated specks shorter than ``min_isolated_edge_mm`` are not touched. Depth is fitted over
-    ``depth_window_px`` for positions and ``normal_window_px`` for the surface normal."""
+    ``depth_window_px`` for positions and ``normal_window_px`` for the surface normal; depth more
+    than ``depth_inlier_mm`` off a window's plane is another surface (the floor past a part's
+    edge; 2 mm is five times the D435i's depth σ at the camera's 0.3 m)."""
 
     spacing_fraction: float = 0.8
     spur_prune_mm: float = 2.0
@@ -265,6 +267,7 @@ class PlannerConfig:
     min_isolated_edge_mm: float = 1.0
     depth_window_px: int = 21
     normal_window_px: int = 41
+    depth_inlier_mm: float = 2.0
 
 
 @dataclass
@@ -395,6 +398,9 @@ def validate(scenario: Scenario) -> Scenario:
     if not 0 < s.planner.spacing_fraction <= 1:
         raise ScenarioError(f"planner.spacing_fraction: must be in (0, 1], "
                             f"got {s.planner.spacing_fraction}")
+    if not s.planner.depth_inlier_mm > 0:
+        raise ScenarioError(f"planner.depth_inlier_mm: must be > 0, "
+                            f"got {s.planner.depth_inlier_mm}")
     return scenario
 
 

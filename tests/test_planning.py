@@ -118,6 +118,20 @@ def test_tilted_surface_is_touched_perpendicularly():
     assert _distance_to_polylines(np.array([c.p_W for c in plan.contacts]), truth).max() < 0.001
 
 
+def test_a_crack_near_the_part_edge_is_touched_square_to_the_top_face():
+    # A crack 5 mm inside the part's edge: the normal windows hold the floor past the edge too,
+    # 10 mm down, which a least-squares plane through both tilts 20-45° towards; the
+    # depth's noise and quantisation alone tilt these normals up to 2°.
+    mask = draw(SHAPES["line"][0])
+    depth = plane_depth()
+    depth[385:] += 0.010
+    plan = plan_contacts(mask, depth, K, X_WC, PARAMS)
+    for c in plan.contacts:
+        assert np.rad2deg(np.arccos(np.clip(c.R_W[:, 2] @ [0, 0, -1], -1, 1))) < 3.0
+    truth = [lift_exact(np.asarray(SHAPES["line"][0][0], float))]
+    assert _distance_to_polylines(np.array([c.p_W for c in plan.contacts]), truth).max() < 0.001
+
+
 def test_missing_depth_is_bridged_by_plane_fits():
     depth = plane_depth()
     mask = draw(SHAPES["curve"][0])

@@ -34,6 +34,7 @@ def test_yaml_values_override_defaults():
     ("camera:\n  look_at_m: [0.5, 0.0, 0.33]", "camera.look_at_m: equals camera.position_m"),
     ("contact_detector:\n  threshold_N: 30.0", "contact_detector: needs 0 < threshold_N"),
     ("camera: [1, 2", "not valid YAML"),
+    ("planner:\n  depth_inlier_mm: 0.0", "planner.depth_inlier_mm: must be > 0, got 0.0"),
 ])
 def test_bad_scenarios_fail_naming_the_key(text, message):
     with pytest.raises(ScenarioError) as error:

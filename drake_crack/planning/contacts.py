@@ -109,7 +109,8 @@ def planning_params(config) -> PlanningParams:
         spacing_fraction=config.spacing_fraction, spur_prune_mm=config.spur_prune_mm,
         branch_merge_mm=config.branch_merge_mm, min_isolated_edge_mm=config.min_isolated_edge_mm,
         lifting=LiftingParams(window_px=config.depth_window_px,
-                              normal_window_px=config.normal_window_px))
+                              normal_window_px=config.normal_window_px,
+                              inlier_m=config.depth_inlier_mm / 1000.0))
 
 
 def select_along(points_W: np.ndarray, spacing_m: float) -> list[int]:

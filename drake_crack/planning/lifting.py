@@ -4,9 +4,15 @@ A crack pixel's own depth is useless (the camera sees into the gap, or has a hol
 pixel is lifted onto a plane fitted to the valid, non-crack depth around it. The depth is fitted
 as a plane z(u, v) over a square window by least squares from box-filtered moments (constant time
 per pixel); where the window holds too few valid points, or only a strip of them along a hole, the
-pixels fall back to explicit 3-D plane fits (one re-fit without points more than 3 robust σ off)
-over windows that double in size, and at last to the plane of all valid depth. The same plane gives the surface normal, which
-orients the sensor (the paper's future work: tilted and curved surfaces touched perpendicularly).
+pixels fall back to explicit 3-D plane fits over windows that double in size, and at last to the
+plane of all valid depth. An explicit fit is the window's consensus plane: a window reaching over
+a part's edge holds the floor beyond it too, ten millimetres down, and a least-squares plane
+through both tilts by tens of degrees (trimming its outliers afterwards keeps the tilt, since
+every residual is large); of planes through three of the window's points, the one its points'
+depth lies closest to (squared differences, capped at ``inlier_m``) does not, and is refitted to
+the points within ``inlier_m`` of it. The same plane gives the
+surface normal, which orients the sensor (the paper's future work: tilted and curved surfaces
+touched perpendicularly).
 All distances the planner uses are world-frame distances between lifted points, as in the paper.
 """
 
@@ -20,6 +26,9 @@ from pydrake.math import RigidTransform
 
 # Below this many pixels explicit per-pixel fits are cheaper than image-wide window sums.
 EXPLICIT_FIT_MAX_PIXELS = 400
+# Candidate planes per window for the consensus fit: with a quarter of a window on another
+# surface, the chance that none of 32 triples lies wholly on the main one is 0.58³² ≈ 3e-8.
+CONSENSUS_CANDIDATES = 32
 
 
 class DepthError(ValueError):
@@ -32,6 +41,7 @@ class LiftingParams:
     normal_window_px: int = 41     # for the normals that orient the sensor: about its view size
     max_window_px: int = 161       # windows double up to this when points are missing
     min_points: int = 30           # valid points a plane fit needs
+    inlier_m: float = 0.002        # depth this far off a window's plane is another surface
 
 
 @dataclass(frozen=True)
@@ -69,7 +79,11 @@ def lift_pixels(pixels_rc: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC:
     half = (window_px or params.window_px) // 2
     if len(pixels_rc) >= EXPLICIT_FIT_MAX_PIXELS:
         # Many pixels: least-squares depth planes z(u, v) from window sums, O(1) per pixel.
-        z, dz_du, dz_dv, ok = _box_plane_fits(pixels_rc, depth, valid, half, params.min_points)
+        z, dz_du, dz_dv, ok, rms = _box_plane_fits(pixels_rc, depth, valid, half,
+                                                   params.min_points)
+        # Depth spread wider than the inlier band is another surface in the window (a part's
+        # edge): those pixels take the consensus fits below.
+        ok &= rms <= params.inlier_m / 2
         rays = _rays(pixels_rc[ok], K)
         p_C[ok] = rays * z[ok, None]
         n_C[ok] = _normals_from_depth_plane(rays, z[ok], dz_du[ok], dz_dv[ok], K)
@@ -86,7 +100,8 @@ def lift_pixels(pixels_rc: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC:
             p_C[todo] = rays * (-offset / (rays @ normal))[:, None]
             n_C[todo] = normal
             break
-        planes, fitted = _fit_planes(pixels_rc[todo], depth, valid, K, half, params.min_points)
+        planes, fitted = _fit_planes(pixels_rc[todo], depth, valid, K, half, params.min_points,
+                                     params.inlier_m)
         half *= 2
         done = todo[fitted]
         normal, offset = planes[fitted, :3], planes[fitted, 3]
@@ -102,14 +117,18 @@ def _box_plane_fits(pixels_rc: np.ndarray, depth: np.ndarray, valid: np.ndarray,
                     min_points: int):
     """Per pixel, the least-squares plane z = a + b·du + c·dv over the valid depth in a
     (2·half + 1)² window, from box filters of the moments (computed on the pixels' bounding box
-    only). Returns a (depth at the pixel), b, c and which pixels had enough, well spread points."""
+    only). Returns a (depth at the pixel), b, c, which pixels had enough, well spread points, and
+    the depth's RMS residual about each plane."""
     import cv2
 
     h, w = depth.shape
     r0, c0 = max(pixels_rc[:, 0].min() - half, 0), max(pixels_rc[:, 1].min() - half, 0)
     r1, c1 = min(pixels_rc[:, 0].max() + half + 1, h), min(pixels_rc[:, 1].max() + half + 1, w)
-    m = valid[r0:r1, c0:c1].astype(np.float32)
-    z = np.where(valid[r0:r1, c0:c1], depth[r0:r1, c0:c1], 0.0).astype(np.float32)
+    box = valid[r0:r1, c0:c1]
+    m = box.astype(np.float32)
+    # Depth about its mean keeps the squared residual, a difference of large sums, exact enough.
+    z0 = float(depth[r0:r1, c0:c1][box].mean()) if box.any() else 0.0
+    z = np.where(box, depth[r0:r1, c0:c1] - z0, 0.0).astype(np.float32)
     row_mean, col_mean = pixels_rc[:, 0].mean(), pixels_rc[:, 1].mean()
     rows = (np.arange(r0, r1, dtype=np.float32) - np.float32(row_mean))[:, None]
     cols = (np.arange(c0, c1, dtype=np.float32) - np.float32(col_mean))[None, :]
@@ -126,7 +145,7 @@ def _box_plane_fits(pixels_rc: np.ndarray, depth: np.ndarray, valid: np.ndarray,
     zu, zv = z * cols, z * rows
     S = {"1": window_sum(m), "u": window_sum(mu), "v": window_sum(mv),
          "uu": window_sum(mu * cols), "uv": window_sum(mu * rows), "vv": window_sum(mv * rows),
-         "z": window_sum(z), "zu": window_sum(zu), "zv": window_sum(zv)}
+         "z": window_sum(z), "zu": window_sum(zu), "zv": window_sum(zv), "zz": window_sum(z * z)}
     u0, v0 = pixels_rc[:, 1] - col_mean, pixels_rc[:, 0] - row_mean
     n = S["1"]
     # Moments about the pixel itself: du = u − u0, dv = v − v0.
@@ -147,7 +166,8 @@ def _box_plane_fits(pixels_rc: np.ndarray, depth: np.ndarray, valid: np.ndarray,
     solution = np.zeros((len(pixels_rc), 3))
     if ok.any():
         solution[ok] = np.linalg.solve(A[ok], rhs[ok][..., None])[..., 0]
-    return solution[:, 0], solution[:, 1], solution[:, 2], ok
+    rms = np.sqrt(np.maximum(S["zz"] - np.einsum("ni,ni->n", solution, rhs), 0.0) / safe)
+    return solution[:, 0] + z0, solution[:, 1], solution[:, 2], ok, rms
 
 
 def _normals_from_depth_plane(rays: np.ndarray, z: np.ndarray, dz_du: np.ndarray,
@@ -161,9 +181,9 @@ def _normals_from_depth_plane(rays: np.ndarray, z: np.ndarray, dz_du: np.ndarray
 
 
 def _fit_planes(pixels_rc: np.ndarray, depth: np.ndarray, valid: np.ndarray, K: np.ndarray,
-                half: int, min_points: int) -> tuple[np.ndarray, np.ndarray]:
-    """Planes (n, d) with n·p + d = 0, n towards the camera, fitted around each pixel; and which
-    pixels had at least ``min_points`` valid points."""
+                half: int, min_points: int, inlier_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Consensus planes (n, d) with n·p + d = 0, n towards the camera, fitted around each pixel;
+    and which pixels had at least ``min_points`` valid points."""
     h, w = depth.shape
     offsets = np.arange(-half, half + 1)
     step = max(1, round((2 * half + 1) / 15))  # windows are subsampled to about 15×15 points
@@ -191,14 +211,46 @@ def _fit_planes(pixels_rc: np.ndarray, depth: np.ndarray, valid: np.ndarray, K: 
     u, v = cols[ok].astype(float), rows[ok].astype(float)
     zz, gg = np.where(good[ok], z[ok], 0.0), good[ok].astype(float)
     pts = np.stack([(u - K[0, 2]) / K[0, 0] * zz, (v - K[1, 2]) / K[1, 1] * zz, zz], axis=2)
-    weights = gg
-    for _ in range(2):
-        normal, offset, residual = _weighted_plane(pts, weights)
-        sigma = 1.4826 * np.sqrt(np.sum(weights * residual**2, axis=1) /
-                                 np.maximum(weights.sum(axis=1), 1))
-        weights = gg * (np.abs(residual) <= 3 * sigma[:, None] + 1e-6)
+    normal, offset = _consensus_planes(pts, gg > 0, inlier_m)
     planes[ok, :3], planes[ok, 3] = normal, offset
     return planes, ok
+
+
+def _consensus_planes(pts: np.ndarray, good: np.ndarray, inlier_m: float
+                      ) -> tuple[np.ndarray, np.ndarray]:
+    """Per window of ``pts`` (N, P, 3, camera frame; ``good`` (N, P) marks the valid ones, at
+    least three), the best of planes through three valid points, refitted by least squares to
+    its points within ``inlier_m`` of it in depth, twice. Residuals are in depth, where the
+    camera's noise is: measured square to the plane, a steep ramp from the top face down to the
+    floor passes within millimetres of both. Best is the least truncated squared residual,
+    Σ min(r², inlier_m²), not the most inliers: a ramp can hold as many points within the band
+    as the top face alone, but spread across it, where the top face's lie close. Triples are
+    drawn with a fixed seed: the same depth gives the same planes."""
+    rng = np.random.default_rng(0)
+    keys = rng.random((len(pts), CONSENSUS_CANDIDATES, pts.shape[1]))
+    keys[~np.broadcast_to(good[:, None, :], keys.shape)] = np.inf
+    triples = np.take_along_axis(pts[:, None], np.argpartition(keys, 2, axis=2)[..., :3, None],
+                                 axis=2)                                   # (N, C, 3, 3)
+    normal = np.cross(triples[:, :, 1] - triples[:, :, 0], triples[:, :, 2] - triples[:, :, 0])
+    length = np.linalg.norm(normal, axis=2, keepdims=True)
+    normal = normal / np.maximum(length, 1e-18)
+    offset = -np.einsum("nci,nci->nc", normal, triples[:, :, 0])
+    residual = _depth_residual(pts[:, None], normal, offset)               # (N, C, P)
+    cost = np.sum(good[:, None, :] * np.minimum(residual, inlier_m) ** 2, axis=2)
+    cost[length[..., 0] < 1e-12] = np.inf              # collinear triples are no plane
+    best = np.argmin(cost, axis=1)
+    inliers = good & (residual[np.arange(len(pts)), best] <= inlier_m)
+    for _ in range(2):
+        normal, offset, _ = _weighted_plane(pts, inliers.astype(float))
+        inliers = good & (_depth_residual(pts, normal, offset) <= inlier_m)
+    return normal, offset
+
+
+def _depth_residual(pts: np.ndarray, normal: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """|Depth of each point − depth of the plane there| along the camera's z, (…, P); a plane
+    seen edge-on has a huge one everywhere."""
+    n_z = np.maximum(np.abs(normal[..., 2]), 1e-9)
+    return np.abs(np.einsum("...pi,...i->...p", pts, normal) + offset[..., None]) / n_z[..., None]
 
 
 def _global_plane(depth: np.ndarray, valid: np.ndarray, K: np.ndarray,
