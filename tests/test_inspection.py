@@ -59,7 +59,10 @@ def test_run_folder_keeps_report_replay_and_every_touch(run):
     assert (out / "report.html").read_text().count("<img") >= 5
     assert (out / "meshcat.html").stat().st_size > 10_000
     assert (out / "contact_plan.png").exists()
+    plan = json.loads((out / "contact_plan.json").read_text())
     manifest = (out / "touches" / "manifest.jsonl").read_text().splitlines()
+    targets = {json.loads(line)["target_id"] for line in manifest}
+    assert targets <= set(range(len(plan["contacts"]))) and len(plan["part_outline_W"]) == 4
     assert len(manifest) >= result["touches"]["active"]
     assert len(list((out / "touches").glob("touch_*.png"))) == result["touches"]["active"]
 

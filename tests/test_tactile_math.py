@@ -3,7 +3,7 @@ import pytest
 from pydrake.math import RigidTransform, RotationMatrix
 
 from drake_crack.station.gelsight import GELSIGHT, webcam_K
-from drake_crack.tactile.reconstruction import reconstruct_touch
+from drake_crack.tactile.reconstruction import drop_contradicted_regions, reconstruct_touch
 from drake_crack.tactile.rejection import RejectionParams, judge_edges
 from drake_crack.tactile.synthesis import TactileRenderParams, TactileRenderer
 
@@ -196,11 +196,14 @@ def test_a_touch_that_felt_only_the_part_edge_counts_as_empty_in_the_system():
                         edges=(0,), pixel_rc=(0, k), kind="interior") for k in range(3)]
     empty = np.zeros((GELSIGHT.image_height_px, GELSIGHT.image_width_px), bool)
     masks = [empty, empty, _gap_mask(0.0035, 0.002, 0.0)]
+    # Touches 12 mm apart along the fake, the last at the edge: no view overlaps another.
+    X_WE_k = [RigidTransform((2 - k) * 0.012 * into_W) @ X_WE for k in range(3)]
     records = tuple(TouchRecord(
         index=k, target_id=k, edge=0, label="interior", reason="force_threshold", force_N=6.0,
         t_start_s=0, t_contact_s=0, t_end_s=0, wall_s=0, q=np.zeros(6),
-        X_WE=X_WE.GetAsMatrix4(), X_WF_target=X_WE.GetAsMatrix4(), wrench_W=np.zeros(6),
-        image=np.zeros((2, 2, 3), np.uint8), press_force_N=6.0) for k in range(3))
+        X_WE=X_WE_k[k].GetAsMatrix4(), X_WF_target=X_WE_k[k].GetAsMatrix4(),
+        wrench_W=np.zeros(6), image=np.zeros((2, 2, 3), np.uint8), press_force_N=6.0)
+        for k in range(3))
     results = TactileResults(tuple(TactileResult(k, m, float(m.mean()))
                                    for k, m in enumerate(masks)))
 
@@ -222,3 +225,55 @@ def test_a_touch_that_felt_only_the_part_edge_counts_as_empty_in_the_system():
     assert len(with_outline.reconstruction.outline_W) == 0
     without = report(np.zeros((0, 3)))
     assert not without.verdicts[0].rejected_paper and len(without.reconstruction.outline_W) > 0
+
+
+def test_a_region_another_touch_pressed_and_did_not_feel_is_dropped():
+    # Touch B is touch A moved 3.5 mm along the view's long side: 160 pixels at the gel.
+    X_WA = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_WB = X_WA @ RigidTransform([0.0035, 0.0, 0.0])
+    shift = round(0.0035 / GELSIGHT.view_width_m * GELSIGHT.image_width_px)
+    a = np.zeros((GELSIGHT.image_height_px, GELSIGHT.image_width_px), bool)
+    a[230:250] = True                          # the crack, felt by both
+    b = a.copy()
+    a[100:140, 400:460] = True                 # a blob in B's view too: B felt nothing there
+    a[100:140, 20:80] = True                   # a blob B's view does not reach
+    a[350:390, 420:480] = True                 # a blob B felt as well
+    b[350:390, 420 - shift:480 - shift] = True
+    kept_a, kept_b = drop_contradicted_regions([a, b], [X_WA, X_WB], [0.0, 0.0])
+    assert not kept_a[100:140, 400:460].any()
+    assert kept_a[100:140, 20:80].all() and kept_a[350:390, 420:480].all()
+    assert kept_a[230:250].all() and (kept_b == b).all()
+    # A touch alone keeps everything it felt.
+    assert (drop_contradicted_regions([a], [X_WA], [0.0])[0] == a).all()
+
+
+def test_the_report_leaves_out_what_a_second_press_on_the_same_place_did_not_feel():
+    from drake_crack.motion.touch_log import TouchLog, TouchRecord
+    from drake_crack.planning.contacts import Contact, ContactPlan
+    from drake_crack.tactile.reconstructor import make_report
+    from drake_crack.tactile.segmenter import TactileResult, TactileResults
+
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_WC = X_WE @ GELSIGHT.X_GC
+    edge_W = np.array([X_WC.multiply([x, 0.0, GELSIGHT.Z_c_m]) for x in (-0.005, 0.005)])
+    contacts = [Contact(p_W=edge_W.mean(axis=0), R_W=np.eye(3), edge=0, edges=(0,),
+                        pixel_rc=(0, 0), kind="interior")]
+    plan = ContactPlan(contacts=contacts, edges={0: edge_W},
+                       edge_pixels={0: np.array([[0, 0], [0, 1]])})
+    records = tuple(TouchRecord(
+        index=k, target_id=0, edge=0, label="interior", reason="force_threshold", force_N=6.0,
+        t_start_s=0, t_contact_s=0, t_end_s=0, wall_s=0, q=np.zeros(6), X_WE=X_WE.GetAsMatrix4(),
+        X_WF_target=X_WE.GetAsMatrix4(), wrench_W=np.zeros(6),
+        image=np.zeros((2, 2, 3), np.uint8), press_force_N=6.0) for k in range(2))
+    felt = _gap_mask(0.0, 0.001, 0.0)
+    empty = np.zeros_like(felt)
+
+    def report(masks):
+        results = TactileResults(tuple(TactileResult(k, m, float(m.mean()))
+                                       for k, m in enumerate(masks)))
+        return make_report(plan, TouchLog(records), results, GELSIGHT.X_GC, None)
+
+    assert report([felt, felt]).reconstruction.touches == 2
+    contradicted = report([felt, empty])
+    assert contradicted.reconstruction.touches == 0
+    assert contradicted.verdicts[0].empty_touches == 2

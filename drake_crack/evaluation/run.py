@@ -4,7 +4,8 @@
 the same capture, the two vision baselines (they cost no robot time); ``passive`` runs the raster
 scan through the same touch controller and reconstructs from every touch; ``all`` does both.
 
-The run folder: ``metrics.json``, ``report.html``, ``meshcat.html``, ``contact_plan.png``,
+The run folder: ``metrics.json``, ``report.html``, ``meshcat.html``, ``contact_plan.png`` and
+``contact_plan.json`` (the plan the touches followed: contacts, edges, the part's outline),
 ``touches/`` (every tactile image and its manifest, written as captured; the passive scan's in
 ``passive/touches/``), and ``status.json`` saying whether the run finished or where it stopped.
 """
@@ -250,6 +251,7 @@ def run_inspection(scenario_path: str | None = None, structure: str | None = Non
             pictures["edges: kept green, rejected red (ground-truth label)"] = edges_picture(
                 active["rgb"], plan, report.rejected, edge_labels)
             cv2.imwrite(str(out / "contact_plan.png"), pictures["contact plan"])
+            (out / "contact_plan.json").write_text(json.dumps(plan.to_json(), indent=1))
         if method in ("passive", "all"):
             stage = "passive scan"
             passive = run_passive(scenario, out, tactile_weights, limit_s)

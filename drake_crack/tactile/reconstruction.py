@@ -16,8 +16,9 @@ touches are merged into world points; ``crack_polylines`` orders an edge's centr
 the planned edge. A pad that hangs over the part's edge may show that edge as crack-like; given
 the visual edges the touch was sent to check (``near_W``), crack regions with no pixel within
 ``association_m`` of them are left out, and so are regions lying along the part's outline as the
-camera saw it (``lies_along_outline``; the outline is the plan's, from the depth image).
-Pure functions.
+camera saw it (``lies_along_outline``; the outline is the plan's, from the depth image). A
+region felt by one touch that another touch pressed and did not feel is the network's, not the
+structure's (``drop_contradicted_regions``). Pure functions.
 """
 
 from __future__ import annotations
@@ -131,6 +132,61 @@ def crack_regions(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
                 keep[label] = not lies_along_outline(points_W, part_outline_W, edge_band_m,
                                                      edge_parallel_deg)
     return keep[labels]
+
+
+def drop_contradicted_regions(masks: list[np.ndarray], X_WC: list[RigidTransform],
+                              depth_m: list[float], geometry: GelSightGeometry = GELSIGHT,
+                              margin_px: int = 20, tolerance_px: int = 15,
+                              covered_fraction: float = 0.5, felt_fraction: float = 0.2
+                              ) -> list[np.ndarray]:
+    """The touches' masks less the regions no other touch confirms and another contradicts.
+
+    Touch j *covers* a region of touch i when at least ``covered_fraction`` of the region's
+    points fall in j's view, ``margin_px`` in from its border; it *felt* the region when at
+    least ``felt_fraction`` of those lie within ``tolerance_px`` of j's crack pixels. A region
+    some covering touch did not feel and none felt is dropped. Touches overlap along an edge
+    (the spacing is 4/5 of the view) and more round junctions, so most crack is pressed twice,
+    while the network's false regions (a blob beside a junction, 0.5-3 mm off the crack) come
+    from one image. Touches are registered through their measured flange poses and webcam
+    frames ``X_WC`` (the same believed mounting for all), points on the gel pressed in by
+    ``depth_m``: the relative error is the arm's repeatability, well inside ``tolerance_px``
+    (0.33 mm). A region seen by a single touch, or covered by none, stays."""
+    K = webcam_K(geometry)
+    h, w = geometry.image_height_px, geometry.image_width_px
+    reach_m = np.hypot(geometry.view_width_m, geometry.view_height_m)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * tolerance_px + 1,) * 2)
+    near_crack = [cv2.dilate(np.asarray(m, np.uint8), kernel).astype(bool) for m in masks]
+    X_CW = [X.inverse() for X in X_WC]
+    out = []
+    for i, mask in enumerate(masks):
+        mask = np.asarray(mask, bool)
+        others = [j for j in range(len(masks)) if j != i and np.linalg.norm(
+            X_WC[j].translation() - X_WC[i].translation()) < reach_m]
+        if not mask.any() or not others:
+            out.append(mask)
+            continue
+        count, labels = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+        keep = np.ones(count, bool)
+        keep[0] = False
+        for label in range(1, count):
+            pixels = np.argwhere(labels == label)[::4].astype(float)
+            p_W = X_WC[i].multiply(pixels_to_webcam(pixels, geometry, depth_m[i]).T).T
+            felt_by_another, contradicted = False, False
+            for j in others:
+                p_C = X_CW[j].multiply(p_W.T).T
+                u = K[0, 0] * p_C[:, 0] / p_C[:, 2] + K[0, 2]
+                v = K[1, 1] * p_C[:, 1] / p_C[:, 2] + K[1, 2]
+                inside = ((u >= margin_px) & (u < w - margin_px) & (v >= margin_px) &
+                          (v < h - margin_px))
+                if inside.mean() < covered_fraction:
+                    continue
+                felt = near_crack[j][np.round(v[inside]).astype(int),
+                                     np.round(u[inside]).astype(int)].mean()
+                felt_by_another |= felt >= felt_fraction
+                contradicted |= felt < felt_fraction
+            keep[label] = felt_by_another or not contradicted
+        out.append(keep[labels])
+    return out
 
 
 def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,

@@ -6,9 +6,10 @@ Inputs ``contact_plan`` (ContactPlan), ``touch_log`` (TouchLog), ``tactile_resul
 verdict on every planned edge under both rejection rules, the visual mask refined by touch (the
 paper's: the rejected edges' pixels removed, under each rule), and the world-frame reconstruction
 from the touches' tactile masks through each touch's measured flange pose, each touch keeping
-only the crack regions near the visual edges it was sent to check and not lying along the part's
-outline (the plan's ``part_outline_W``, from the camera's depth) — which also do not count as
-crack in the rejection rules. It is a pure function of its
+only the crack regions near the visual edges it was sent to check, not lying along the part's
+outline (the plan's ``part_outline_W``, from the camera's depth) and not contradicted by another
+touch that pressed the same place (``drop_contradicted_regions``) — the last two do not count as
+crack in the rejection rules either. It is a pure function of its
 inputs, which change only when a touch ends.
 
 Repainting touched footprints of the visual mask from the tactile masks was tried and left out:
@@ -30,8 +31,9 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_crack.motion.touch_log import TouchLog
 from drake_crack.planning.contacts import ContactPlan
-from drake_crack.tactile.reconstruction import (Reconstruction, crack_regions, merge,
-                                                reconstruct_touch)
+from drake_crack.tactile.reconstruction import (Reconstruction, crack_regions,
+                                                drop_contradicted_regions, merge,
+                                                press_depth_m, reconstruct_touch)
 from drake_crack.tactile.rejection import (EdgeVerdict, RejectionParams, edge_crack_fractions,
                                            judge_edges, refine_mask)
 from drake_crack.tactile.segmenter import TactileResult, TactileResults
@@ -84,13 +86,28 @@ def _off_the_outline(record, result: TactileResult, plan: ContactPlan, X_EC: Rig
     return TactileResult(result.index, mask, float(mask.mean()))
 
 
+def _confirmed(records, by_index: dict[int, TactileResult], X_EC: RigidTransform,
+               params: RejectionParams) -> dict[int, TactileResult]:
+    """The results less the regions other touches contradict (``drop_contradicted_regions``)."""
+    records = [r for r in records if r.index in by_index]
+    masks = drop_contradicted_regions(
+        [by_index[r.index].mask for r in records], [RigidTransform(r.X_WE) @ X_EC for r in records],
+        [press_depth_m(r.press_force_N) for r in records],
+        margin_px=params.confirm_margin_px, tolerance_px=params.confirm_tolerance_px,
+        covered_fraction=params.confirm_covered_fraction,
+        felt_fraction=params.confirm_felt_fraction)
+    return {r.index: TactileResult(r.index, m, float(m.mean())) for r, m in zip(records, masks)}
+
+
 def make_report(plan: ContactPlan, log: TouchLog, results: TactileResults, X_EC: RigidTransform,
                 visual_mask: np.ndarray | None,
                 params: RejectionParams = RejectionParams()) -> TactileReport:
     raw = results.by_index()
-    # Masks less the part's edge, once per touch; the reconstruction below starts from them.
-    by_index = {r.index: _off_the_outline(r, raw[r.index], plan, X_EC, params)
-                for r in log.records if r.index in raw}
+    # Masks less the part's edge and what other touches contradict, once per touch; the
+    # rejection rules and the reconstruction below start from them.
+    by_index = _confirmed(log.records, {r.index: _off_the_outline(r, raw[r.index], plan, X_EC,
+                                                                  params)
+                                        for r in log.records if r.index in raw}, X_EC, params)
     verdicts = judge_edges(edge_crack_fractions(plan, log.records, by_index), params)
     report = TactileReport(verdicts=verdicts)
     report.reconstruction = merge([

@@ -28,6 +28,13 @@ class RejectionParams:
     # and the gel's wrap round the edge (≈ 2 mm each).
     edge_band_m: float = 0.004
     edge_parallel_deg: float = 20.0
+    # A felt region another touch pressed (this share of it inside that view, this far in from
+    # its border) and did not feel (under this share within the tolerance of its crack), and no
+    # touch felt, is the network's (``drop_contradicted_regions``).
+    confirm_covered_fraction: float = 0.5
+    confirm_margin_px: int = 20
+    confirm_tolerance_px: int = 15
+    confirm_felt_fraction: float = 0.2
 
 
 @dataclass(frozen=True)
