@@ -10,10 +10,10 @@ a part's edge holds the floor beyond it too, ten millimetres down, and a least-s
 through both tilts by tens of degrees (trimming its outliers afterwards keeps the tilt, since
 every residual is large); of planes through three of the window's points, the one its points'
 depth lies closest to (squared differences, capped at ``inlier_m``) does not, and is refitted to
-the points within ``inlier_m`` of it. The same plane gives the
-surface normal, which orients the sensor (the paper's future work: tilted and curved surfaces
-touched perpendicularly).
-All distances the planner uses are world-frame distances between lifted points, as in the paper.
+the points within ``inlier_m`` of it. Box fits whose depth strays from their plane by more than
+half that band (RMS) take the explicit fits. The same plane gives the surface normal, which orients the sensor (the paper's
+future work: tilted and curved surfaces touched perpendicularly). All distances the planner
+uses are world-frame distances between lifted points, as in the paper.
 """
 
 from __future__ import annotations

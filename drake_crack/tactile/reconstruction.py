@@ -153,7 +153,7 @@ def drop_contradicted_regions(masks: list[np.ndarray], X_WC: list[RigidTransform
     (0.33 mm). A region seen by a single touch, or covered by none, stays."""
     K = webcam_K(geometry)
     h, w = geometry.image_height_px, geometry.image_width_px
-    reach_m = np.hypot(geometry.view_width_m, geometry.view_height_m)
+    reach_m = np.hypot(geometry.view_width_m, geometry.view_height_m)  # farther: no overlap
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * tolerance_px + 1,) * 2)
     near_crack = [cv2.dilate(np.asarray(m, np.uint8), kernel).astype(bool) for m in masks]
     X_CW = [X.inverse() for X in X_WC]

@@ -105,9 +105,9 @@ def make_report(plan: ContactPlan, log: TouchLog, results: TactileResults, X_EC:
     raw = results.by_index()
     # Masks less the part's edge and what other touches contradict, once per touch; the
     # rejection rules and the reconstruction below start from them.
-    by_index = _confirmed(log.records, {r.index: _off_the_outline(r, raw[r.index], plan, X_EC,
-                                                                  params)
-                                        for r in log.records if r.index in raw}, X_EC, params)
+    off_outline = {r.index: _off_the_outline(r, raw[r.index], plan, X_EC, params)
+                   for r in log.records if r.index in raw}
+    by_index = _confirmed(log.records, off_outline, X_EC, params)
     verdicts = judge_edges(edge_crack_fractions(plan, log.records, by_index), params)
     report = TactileReport(verdicts=verdicts)
     report.reconstruction = merge([
