@@ -18,3 +18,8 @@ arm: !RtdeUr5
   initial_q_rad: [2.24, -1.9, 1.9, -1.57, -1.57, 0.0]
   sensors: simulated
   launch_emulator: true
+  # The emulator and this Diagram share the machine's cores: when they are busy (CI's two; the
+  # tactile network runs in this process between touches) the Diagram falls behind real time,
+  # then catches up, and the emulated arm trails the streamed command by what it missed (0.103
+  # rad once in CI). hardware_ur5.yaml keeps 0.1 rad for the real arm.
+  max_tracking_error_rad: 0.3
