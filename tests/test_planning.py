@@ -120,7 +120,7 @@ def test_tilted_surface_is_touched_perpendicularly():
 
 def test_a_crack_near_the_part_edge_is_touched_square_to_the_top_face():
     # A crack 5 mm inside the part's edge: the normal windows hold the floor past the edge too,
-    # 10 mm down, which a least-squares plane through both tilts 20-45° towards; the
+    # 10 mm down, which a least-squares plane through both tilts 20° or more towards; the
     # depth's noise and quantisation alone tilt these normals up to 2°.
     mask = draw(SHAPES["line"][0])
     depth = plane_depth()

@@ -34,6 +34,7 @@ from scipy.spatial import cKDTree
 
 from drake_crack.planning.part_outline import distance_to_outline
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
+from drake_crack.station.projection import project_points
 
 # Crack regions smaller than this (pixels) in a tactile mask are speckle, not cracks.
 MIN_REGION_PX = 30
@@ -134,6 +135,18 @@ def crack_regions(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
     return keep[labels]
 
 
+def _felt_share(p_W: np.ndarray, X_CW: RigidTransform, near_crack: np.ndarray, K: np.ndarray,
+                margin_px: int, covered_fraction: float) -> float | None:
+    """The share of world points ``p_W`` a touch (its webcam pose ``X_CW``, its crack pixels
+    grown by the tolerance ``near_crack``) felt as crack; None when too few lie in its view."""
+    h, w = near_crack.shape
+    u, v = project_points(X_CW.multiply(p_W.T).T, K).T
+    inside = (u >= margin_px) & (u < w - margin_px) & (v >= margin_px) & (v < h - margin_px)
+    if inside.mean() < covered_fraction:
+        return None
+    return float(near_crack[np.round(v[inside]).astype(int), np.round(u[inside]).astype(int)].mean())
+
+
 def drop_contradicted_regions(masks: list[np.ndarray], X_WC: list[RigidTransform],
                               depth_m: list[float], geometry: GelSightGeometry = GELSIGHT,
                               margin_px: int = 20, tolerance_px: int = 15,
@@ -146,13 +159,12 @@ def drop_contradicted_regions(masks: list[np.ndarray], X_WC: list[RigidTransform
     least ``felt_fraction`` of those lie within ``tolerance_px`` of j's crack pixels. A region
     some covering touch did not feel and none felt is dropped. Touches overlap along an edge
     (the spacing is 4/5 of the view) and more round junctions, so most crack is pressed twice,
-    while the network's false regions (a blob beside a junction, 0.5-3 mm off the crack) come
+    while the network's false regions (a blob beside a junction, up to 3 mm off the crack) come
     from one image. Touches are registered through their measured flange poses and webcam
     frames ``X_WC`` (the same believed mounting for all), points on the gel pressed in by
     ``depth_m``: the relative error is the arm's repeatability, well inside ``tolerance_px``
     (0.33 mm). A region seen by a single touch, or covered by none, stays."""
     K = webcam_K(geometry)
-    h, w = geometry.image_height_px, geometry.image_width_px
     reach_m = np.hypot(geometry.view_width_m, geometry.view_height_m)  # farther: no overlap
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * tolerance_px + 1,) * 2)
     near_crack = [cv2.dilate(np.asarray(m, np.uint8), kernel).astype(bool) for m in masks]
@@ -171,20 +183,10 @@ def drop_contradicted_regions(masks: list[np.ndarray], X_WC: list[RigidTransform
         for label in range(1, count):
             pixels = np.argwhere(labels == label)[::4].astype(float)
             p_W = X_WC[i].multiply(pixels_to_webcam(pixels, geometry, depth_m[i]).T).T
-            felt_by_another, contradicted = False, False
-            for j in others:
-                p_C = X_CW[j].multiply(p_W.T).T
-                u = K[0, 0] * p_C[:, 0] / p_C[:, 2] + K[0, 2]
-                v = K[1, 1] * p_C[:, 1] / p_C[:, 2] + K[1, 2]
-                inside = ((u >= margin_px) & (u < w - margin_px) & (v >= margin_px) &
-                          (v < h - margin_px))
-                if inside.mean() < covered_fraction:
-                    continue
-                felt = near_crack[j][np.round(v[inside]).astype(int),
-                                     np.round(u[inside]).astype(int)].mean()
-                felt_by_another |= felt >= felt_fraction
-                contradicted |= felt < felt_fraction
-            keep[label] = felt_by_another or not contradicted
+            shares = [_felt_share(p_W, X_CW[j], near_crack[j], K, margin_px, covered_fraction)
+                      for j in others]
+            shares = [f for f in shares if f is not None]
+            keep[label] = not shares or max(shares) >= felt_fraction
         out.append(keep[labels])
     return out
 
