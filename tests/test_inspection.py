@@ -161,8 +161,11 @@ def test_a_protective_stop_mid_inspection_ends_the_run_truthfully(run, tmp_path)
     assert status["touches_on_disk"] == sum(r["captured"] for r in manifest) >= 1
     events = [json.loads(line) for line in
               (out / "emulator" / "events.jsonl").read_text().splitlines()]
-    fault_t = next(e["t"] for e in events if e["event"] == "fault")
-    assert any(e["event"] == "arm_at_rest" and e["t"] >= fault_t for e in events)
+    assert any(e["event"] == "fault" for e in events)
+    # At rest in the end, whether the stop found it moving or (the stream held under load)
+    # standing.
+    motion = [e["event"] for e in events if e["event"] in ("arm_moving", "arm_at_rest")]
+    assert motion[-1] == "arm_at_rest"
     log = [json.loads(line) for line in (out / "arm_log.jsonl").read_text().splitlines()]
     assert [r["type"] for r in log if r["event"] == "fault"][0] == "ProtectiveStop"
 

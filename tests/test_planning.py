@@ -8,7 +8,7 @@ from pydrake.systems.sensors import ImageDepth32F
 from drake_crack.planning.contacts import (EMPTY_MASK_MESSAGE, footprint_coverage,
                                            plan_contacts, select_along, spacing_m)
 from drake_crack.planning.lifting import DepthError
-from drake_crack.planning.skeleton import KEY_BRANCH, KEY_END, skeleton_graph, thin
+from drake_crack.skeleton import KEY_BRANCH, KEY_END, skeleton_graph, thin
 from drake_crack.planning.system import ContactPlanner
 from drake_crack.scenario import PlannerConfig, load_scenario
 from drake_crack.vision.segmenter import VisualSegmentation

@@ -106,6 +106,8 @@ def test_gap_is_cut_where_the_spec_says_and_fakes_are_only_paint(tmp_path):
     (lambda s: s["cracks"][0].update(points=[[-0.05, 0.0], [0.2, 0.0]]), "cracks[0].points"),
     (lambda s: s["fakes"][0].update(points=[[0.02, 0.03], [0.074, 0.03]]), "fakes[0].points"),
     (lambda s: s["cracks"][0].update(depth=0.0), "cracks[0].depth"),
+    (lambda s: s["cracks"][1].update(depth=[0.004, 0.0]), "cracks[1].depth[1]"),
+    (lambda s: s["cracks"][1].update(depth=[0.004]), "cracks[1].depth"),
     (lambda s: s["cracks"][0].update(colour=1), "cracks[0].colour"),
     (lambda s: s.update(size=[0.15, 0.1]), "size"),
     (lambda s: s.update(color=[1.2, 0.5, 0.5]), "color[0]"),
@@ -118,14 +120,6 @@ def test_bad_specs_fail_naming_the_field(change, field):
     with pytest.raises(StructureSpecError) as error:
         parse_spec(spec)
     assert str(error.value).startswith(field + ":"), str(error.value)
-
-
-def test_touching_cracks_must_share_a_depth():
-    spec = json.loads(json.dumps(SPEC))
-    spec["cracks"][1] = {"points": [[-0.02, 0.004], [-0.02, 0.03]], "width": 0.001,
-                         "depth": 0.003}
-    with pytest.raises(StructureSpecError, match=r"^cracks\[1\]\.depth:"):
-        parse_spec(spec)
 
 
 def test_resolve_accepts_a_default_name_or_a_path(tmp_path):

@@ -172,6 +172,94 @@ def test_a_felt_band_along_the_part_outline_is_left_out_a_crack_into_it_is_kept(
     assert len(reconstruct_touch(band, X_WE, X_EC, part_outline_W=far).outline_W) > 0
 
 
+def _edge_scene(edge_row: int | None, crack_col: int | None = None, crack_along: bool = False):
+    """A tactile picture of flat gel (grey) with straight rims drawn where walls are: the
+    part's edge along the view's x at ``edge_row`` (the part above it), a crack across it at
+    ``crack_col`` (ending at the edge) or along it (``crack_along``, 2 mm above the edge row);
+    with the crack mask the network would give, and a blob it marks along the edge's rim."""
+    import cv2
+
+    h, w = GELSIGHT.image_height_px, GELSIGHT.image_width_px
+    image = np.full((h, w, 3), 128, np.uint8)
+    mask = np.zeros((h, w), bool)
+    rim = dict(color=(200, 90, 200), thickness=10)
+    if edge_row is not None:
+        cv2.line(image, (0, edge_row), (w - 1, edge_row), **rim)
+    if crack_col is not None:
+        bottom = edge_row if edge_row is not None else h - 1
+        for col in (crack_col - 23, crack_col + 23):           # a 1 mm crack: 46 px wide
+            cv2.line(image, (col, 0), (col, bottom), **rim)
+        mask[:bottom, crack_col - 20:crack_col + 21] = True
+        if edge_row is not None:
+            mask[edge_row - 10:edge_row + 4, crack_col + 20:crack_col + 120] = True   # the blob
+    if crack_along:
+        row = edge_row - 91 if edge_row is not None else h // 2
+        for r in (row - 23, row + 23):
+            cv2.line(image, (0, r), (w - 1, r), **rim)
+        mask[row - 20:row + 21, :] = True
+    return image, mask
+
+
+def _outline_along_row(X_WC, row: float, off_m: float) -> np.ndarray:
+    """A big part whose edge runs along the image row ``row`` (the part at smaller rows), as
+    the camera saw it: ``off_m`` farther out than the true edge."""
+    from drake_crack.tactile.reconstruction import pixels_to_webcam
+
+    a, b = pixels_to_webcam(np.array([[row, 0.0], [row, 639.0]]))
+    up = pixels_to_webcam(np.array([[row - 100.0, 0.0]]))[0] - a
+    up /= np.linalg.norm(up)
+    side = (b - a) / np.linalg.norm(b - a)
+    a = a - off_m * up
+    corners_C = np.array([a - 0.1 * side, a + 0.1 * side, a + 0.1 * side + 0.2 * up,
+                          a - 0.1 * side + 0.2 * up])
+    return np.array([X_WC.multiply(c) for c in corners_C])
+
+
+def test_the_felt_part_edge_clips_what_the_network_marks_past_it_and_spares_cracks():
+    from drake_crack.tactile.reconstruction import clip_beyond_edge, felt_part_edge
+
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_WC = X_WE @ GELSIGHT.X_GC
+    P = RejectionParams()
+    wrap_px = P.edge_wrap_m / (GELSIGHT.view_width_m / GELSIGHT.image_width_px)
+
+    def felt(image, mask, outline):
+        return felt_part_edge(image, mask, X_WC, outline, P.edge_line_band_m,
+                              P.edge_parallel_deg, P.edge_line_deviation,
+                              P.edge_line_votes_fraction, P.edge_line_span, wrap_px)
+
+    # A crack running off the part, 3 mm off the camera's outline: the blob along the edge
+    # goes, the crack stays down to the wrap margin.
+    image, mask = _edge_scene(edge_row=330, crack_col=300)
+    outline = _outline_along_row(X_WC, 330, 0.003)
+    edge = felt(image, mask, outline)
+    assert edge is not None
+    c, s, rho = edge
+    assert abs(abs(s) - 1.0) < 1e-3 and abs(abs(rho) - 330) <= 8 and s * 100 - rho > 0
+    clipped = clip_beyond_edge(mask, edge, wrap_px)
+    assert not clipped[:, 330:].any()                              # nothing past the edge
+    assert clipped[:330 - 30, 280:321].all()                       # the crack
+    assert not clipped[330 - 10:, 321:].any()                      # the blob
+    # Without an outline nearby, or with no straight rim, nothing is the edge.
+    assert felt(image, mask, _outline_along_row(X_WC, 330, 0.02)) is None
+    assert felt(np.full_like(image, 128), mask, outline) is None
+    # A straight crack along the edge, 2 mm in: its walls are rims the mask runs along, so
+    # the edge found is the part's, and the crack is kept.
+    image, mask = _edge_scene(edge_row=420, crack_along=True)
+    outline = _outline_along_row(X_WC, 420, 0.002)
+    edge = felt(image, mask, outline)
+    assert edge is not None and abs(abs(edge[2]) - 420) <= 8
+    np.testing.assert_array_equal(clip_beyond_edge(mask, edge, wrap_px), mask)
+    # The same crack with the edge out of view: no edge, the crack untouched.
+    image, mask = _edge_scene(edge_row=None, crack_along=True)
+    assert felt(image, mask, _outline_along_row(X_WC, 240 + 91, 0.002)) is None
+    # A crack whose straight wall runs along the edge over only part of the view (it bends or
+    # ends) is not the edge either, though the mask does not run along all of it.
+    image[:, 320:] = 128
+    mask[:, 250:] = False
+    assert felt(image, mask, _outline_along_row(X_WC, 240 + 91, 0.002)) is None
+
+
 def test_a_touch_that_felt_only_the_part_edge_counts_as_empty_in_the_system():
     """A painted fake ending at the part's edge: two touches feel nothing, the third (pad over
     the edge) shows the edge as a band. With the plan's part outline the edge is rejected by the

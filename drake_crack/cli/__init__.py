@@ -19,10 +19,29 @@ def _make_structure(args) -> int:
     from drake_crack.structures.build import build_structure
     from drake_crack.structures.spec import resolve_spec
 
-    files = build_structure(resolve_spec(args.spec), args.out)
+    spec = resolve_spec(args.spec)
+    files = build_structure(spec, args.out)
     print(f"built structure '{files.name}' in {files.folder}")
+    for note in spec.notes():
+        print(f"  note: {note}")
     for path in (files.obj, files.texture, files.sdf, files.ground_truth):
         print(f"  {path}")
+    return 0
+
+
+def _make_photo_structures(args) -> int:
+    from drake_crack.structures.photo_specs import write_photo_specs
+    from drake_crack.vision.data import find_pairs
+
+    out = writable_folder(args.out)
+    pairs = find_pairs(Path(args.images), Path(args.masks))
+    written = 0
+    for item in write_photo_specs(pairs, out, args.n, args.seed):
+        notes = "".join(f"; {note}" for note in item.spec.notes())
+        print(f"{item.path}: {item.message}{notes}", flush=True)
+        written += 1
+    print(f"wrote {written} photo structure specs in {out.resolve()} (of {len(pairs)} "
+          "labelled photos)")
     return 0
 
 
@@ -142,8 +161,8 @@ def _inspect(args) -> int:
     result = run_inspection(args.scenario, args.structure, args.method, args.seed, args.out,
                             args.meshcat, overwrite=args.overwrite)
     print(format_metrics(result))
-    print(f"run folder: {Path(args.out).resolve()} (metrics.json, report.html, meshcat.html, "
-          "touches/)")
+    print(f"run folder: {Path(args.out).resolve()} (metrics.json, reconstruction.npz, "
+          "report.html, meshcat.html, touches/)")
     return 0
 
 
@@ -230,6 +249,18 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("spec", help="a default structure's name (s01..s10) or a spec YAML path")
     p.add_argument("--out", required=True, help="output folder")
     p.set_defaults(func=_make_structure)
+
+    p = sub.add_parser("make-photo-structures",
+                       help="one structure spec per labelled crack photo (real cracks cut from "
+                            "its mask, a painted fake from another photo on every second one)")
+    p.add_argument("--images", required=True, help="folder of photos")
+    p.add_argument("--masks", required=True, help="folder of label masks of the same stems "
+                                                  "(255 = crack)")
+    p.add_argument("--out", required=True, help="folder the NAME.yaml specs are written to")
+    p.add_argument("--n", type=_count(1), default=None,
+                   help="how many photos, in sorted order (default all)")
+    p.add_argument("--seed", type=SEED, default=0, help="seeds where the fakes are cut and put")
+    p.set_defaults(func=_make_photo_structures)
 
     p = sub.add_parser("random-structure", help="draw a random structure spec and build it")
     p.add_argument("--seed", type=SEED, required=True)
@@ -319,7 +350,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_inspect)
 
     p = sub.add_parser("bench", help="inspect default structures × seeds; Tables I–III")
-    p.add_argument("--structures", nargs="+", default=[f"s{i:02d}" for i in range(1, 11)])
+    p.add_argument("--structures", nargs="+", default=[f"s{i:02d}" for i in range(1, 11)],
+                   help="default structures' names, spec files, or folders of specs (every "
+                        "*.yaml in them, sorted), e.g. from make-photo-structures")
     p.add_argument("--seeds", nargs="+", type=SEED, default=[0, 1, 2])
     p.add_argument("--passive", nargs="*", default=["s06"],
                    help="structures that also get the passive scan (at the first seed)")

@@ -16,6 +16,7 @@ from pathlib import Path
 
 import numpy as np
 
+from drake_crack.errors import InputError
 from drake_crack.evaluation.metrics import PRESS_FORCE_RANGE_N
 from drake_crack.evaluation.run import run_inspection
 from drake_crack.scenario import load_scenario
@@ -87,6 +88,22 @@ def _presses(runs: list[dict]) -> dict:
                                                      4)} if forced else None}
 
 
+def expand_structures(entries) -> list[str]:
+    """Structure names and spec paths, with every folder replaced by the ``*.yaml`` specs in it
+    (sorted); a folder without specs is refused."""
+    expanded = []
+    for entry in entries:
+        folder = Path(entry)
+        if folder.is_dir():
+            specs = sorted(str(p) for p in folder.iterdir() if p.suffix in (".yaml", ".yml"))
+            if not specs:
+                raise InputError(f"--structures: the folder {folder} holds no *.yaml spec")
+            expanded += specs
+        else:
+            expanded.append(str(entry))
+    return expanded
+
+
 def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s06",),
               out_dir: str | Path = "runs/bench", tactile_eval: dict | None = None,
               scenario_path: str | None = None) -> dict:
@@ -95,24 +112,28 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
     out.mkdir(parents=True, exist_ok=True)
     runs = []
     started = time.perf_counter()
-    for name in structures:
+    structures = expand_structures(structures)
+    specs = {entry: resolve_spec(entry) for entry in structures}
+    for entry in structures:
+        name = specs[entry].name
         for seed in seeds:
-            method = "all" if (name in passive_structures and seed == seeds[0]) else "active"
+            method = ("all" if (entry in passive_structures or name in passive_structures)
+                      and seed == seeds[0] else "active")
             folder = out / f"{name}_{seed}"
             metrics_path = folder / "metrics.json"
             metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else None
             # Resume: a run finished on the same scenario is kept; anything else is done again.
             if metrics is None or metrics.get("scenario") != str(scenario):
                 # A run that did not finish is done again from the start.
-                metrics = run_inspection(scenario_path, structure=name, method=method,
+                metrics = run_inspection(scenario_path, structure=entry, method=method,
                                          seed=seed, out_dir=folder, overwrite=True)
             runs.append({"structure": name, "seed": seed, "method": method,
-                         "with_fakes": bool(resolve_spec(name).fakes), "metrics": metrics})
+                         "with_fakes": specs[entry].has_fakes, "metrics": metrics})
             print(f"bench: {name} seed {seed} done ({len(runs)} runs, "
                   f"{time.perf_counter() - started:.0f} s)")
     result = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
               "scenario": str(scenario),
-              "structures": list(structures), "seeds": list(seeds),
+              "structures": [specs[e].name for e in structures], "seeds": list(seeds),
               "passive_structures": list(passive_structures),
               "noise": runs[0]["metrics"]["noise"] if runs else {},
               "contact_detector": load_scenario(scenario_path).contact_detector.__dict__,

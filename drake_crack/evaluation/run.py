@@ -229,12 +229,13 @@ def run_inspection(scenario_path: str | None = None, structure: str | None = Non
     if not scenario.arm.simulated and method not in ("active", "vision", "aligned-vision"):
         raise InputError(f"method: {method!r} on the real arm is not supported (the passive "
                          f"scan is a simulation baseline); use active")
-    resolve_spec(scenario.structure.spec)
+    spec = resolve_spec(scenario.structure.spec)
     out = prepare_run_folder(out_dir, overwrite)
     status = RunStatus(out, method)
     result: dict = {"scenario": str(scenario_path or "diagrams/sim_default.yaml"),
                     "seed": scenario.random_seed, "noise": _noise(scenario), "detection": {},
-                    "edges": {}, "reconstruction": {}, "touches": {}}
+                    "edges": {}, "reconstruction": {}, "touches": {},
+                    "structure_notes": spec.notes()}
     try:
         return _inspect(scenario, method, out, status, result, serve_meshcat, vision_weights,
                         tactile_weights, limit_s)
@@ -333,6 +334,10 @@ def _inspect(scenario: Scenario, method: str, out: Path, status: RunStatus, resu
     pictures["top view: reconstruction against ground truth"] = top_view(
         gt, info.X_WS, {m.name: m.points_W for m in methods})
     result["wall_s"] = round(time.perf_counter() - started, 2)
+    # The scored points themselves, so a figure can be checked or re-scored later.
+    np.savez_compressed(out / "reconstruction.npz",
+                        **{f"{m.name}_{kind}_W": getattr(m, f"{kind}_W") for m in methods
+                           for kind in ("outline", "points")})
     (out / "metrics.json").write_text(json.dumps(result, indent=1))
     write_report(out / "report.html", result, pictures)
     (out / "meshcat.html").write_text(meshcat.StaticHtml())
@@ -348,6 +353,7 @@ def _mask_picture(rgb: np.ndarray, mask: np.ndarray) -> np.ndarray:
 
 def format_metrics(result: dict) -> str:
     lines = [f"structure {result['structure']}, seed {result['seed']}"]
+    lines += [f"  note: {note}" for note in result.get("structure_notes", [])]
     for modality, d in result.get("detection", {}).items():
         lines.append(f"  detection {modality:26s} pixAcc {d['pix_acc']:.3f}  IoU {d['iou']:.3f}")
     e = result.get("edges")

@@ -23,7 +23,8 @@ from pydrake.math import RigidTransform
 
 from drake_crack.planning.lifting import DepthError, lift_pixels
 from drake_crack.planning.part_outline import top_face_outline_W
-from drake_crack.planning.skeleton import KEY_END, merge_close_branch_points, prune_spurs, thin
+from drake_crack.planning.skeleton import merge_close_branch_points, prune_spurs
+from drake_crack.skeleton import KEY_END, thin
 from drake_crack.scenario import PlannerConfig
 from drake_crack.station.gelsight import GELSIGHT
 

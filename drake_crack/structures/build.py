@@ -2,8 +2,15 @@
 geometry, its print texture, an SDF and the ground truth.
 
 Geometry (structure frame S, metres): the part spans ``[-sx/2, sx/2] × [-sy/2, sy/2] × [-t, 0]``.
-Each connected group of real cracks is cut from the top face down to its depth (through the part
-when depth ≥ t). Painted fakes and stains exist only in the texture.
+It is a height field over the top face: solid from ``z = -t`` up to 0 off the cracks, and up to
+``-depth(x, y)`` in the gaps, where the depth at a point is the deepest of the cracks whose
+outline holds it (a crack's depth may vary along it; where cracks touch or cross, the deeper
+floor wins). The floor is triangulated between the gap outline's vertices, which are spaced at
+most ``FLOOR_SEGMENT_M`` apart, so a floor that changes depth along a crack follows it to within a
+segment, and where a shallow crack meets a deep one its floor falls to the deeper within about a
+segment (a steep ramp for what would be a step). A connected gap region whose every outline
+vertex is at least ``t`` deep is cut through (no floor); any other keeps a floor at least
+``FLOOR_SKIN_M`` thick. Painted fakes, photo fakes and stains exist only in the texture.
 
 Seen from a camera, a narrow gap is dark because its walls and floor get little light; the renderer
 does no ambient occlusion, so the gap's walls and floor take a dark patch of the texture atlas
@@ -11,7 +18,7 @@ instead (``GAP_SHADE``: the base colour darkened). This is a baked approximation
 stated here because it decides how visible a real crack is.
 
 Texture atlas (OBJ v = 0 at the image's bottom row): the top face fills the image above a band of
-``BAND_PX`` rows; the band's left half is the gap interior colour, its right half the part's side
+``BAND_PX`` rows (for a photo structure, the photo stretched over it); the band's left half is the gap interior colour, its right half the part's side
 colour. Top-face pixel (row r, column c) is the point ``x = -sx/2 + (c + 0.5)/ppm``,
 ``y = sy/2 - (r + 0.5)/ppm`` with ``ppm = TEXTURE_PX_PER_M``.
 """
@@ -27,10 +34,11 @@ from pathlib import Path
 import cv2
 import numpy as np
 import shapely
-from shapely.geometry import MultiPolygon, Polygon
-from shapely.ops import unary_union
+from shapely.geometry import Polygon
+from shapely.ops import polygonize, unary_union
 
 from drake_crack.paths import cache_dir
+from drake_crack.structures.photo import PhotoLayer
 from drake_crack.structures.spec import Mark, StructureSpec
 
 TEXTURE_PX_PER_M = 10000.0          # 0.1 mm per texture pixel
@@ -45,8 +53,12 @@ RELAXATION_TIME_S = 0.0
 # what either sensor resolves (GelSight ≈ 22 µm per pixel).
 SIMPLIFY_TOLERANCE_M = 2e-6
 WELD_DIGITS = 9
+# The longest gap outline segment (m): the floor's depth is sampled at the outline's vertices.
+FLOOR_SEGMENT_M = 0.0005
+# The thinnest floor left under a gap that is not cut through (m).
+FLOOR_SKIN_M = 1e-5
 # Bump when the geometry or texture code changes, so cached builds are rebuilt.
-BUILDER_VERSION = 3
+BUILDER_VERSION = 5
 
 
 @dataclass
@@ -89,21 +101,35 @@ class StructureFiles:
         return json.loads(self.ground_truth.read_text())
 
 
-def crack_regions(spec: StructureSpec) -> list[tuple[Polygon, float]]:
-    """Connected gap regions of the real cracks with their cut depth (clamped to the thickness)."""
-    outlines = [c.outline() for c in spec.cracks]
+def _polygons_of(geometry) -> list[Polygon]:
+    parts = list(geometry.geoms) if hasattr(geometry, "geoms") else [geometry]
+    return [p for p in parts if isinstance(p, Polygon) and not p.is_empty]
+
+
+def gap_regions(spec: StructureSpec) -> list[tuple[Polygon, float, bool]]:
+    """Connected gap regions of the real cracks on the top face (outline vertices at most
+    ``FLOOR_SEGMENT_M`` apart), each with its deepest cut (clamped to the thickness) and whether
+    it is cut through."""
+    outlines = spec.crack_outlines()
+    if not outlines:
+        return []
     # Growing the union by a hair separates rings that touch at a single point (a crack that
     # closes a loop onto itself), which would leave a wall edge shared by four faces.
     union = unary_union(outlines).buffer(SIMPLIFY_TOLERANCE_M, quad_segs=2).simplify(
-        SIMPLIFY_TOLERANCE_M)
-    regions = list(union.geoms) if isinstance(union, MultiPolygon) else (
-        [union] if not union.is_empty else [])
+        SIMPLIFY_TOLERANCE_M).intersection(spec.part_outline())
     result = []
-    for region in regions:
-        depths = [c.depth_m for c, o in zip(spec.cracks, outlines) if o.intersects(region)]
-        result.append((shapely.geometry.polygon.orient(region), min(max(depths),
-                                                                     spec.thickness_m)))
+    for region in _polygons_of(union):
+        region = shapely.segmentize(shapely.geometry.polygon.orient(region), FLOOR_SEGMENT_M)
+        depths = spec.depth_at(shapely.get_coordinates(region))
+        result.append((region, float(min(depths.max(), spec.thickness_m)),
+                       bool(depths.min() >= spec.thickness_m)))
     return result
+
+
+def crack_regions(spec: StructureSpec) -> list[tuple[Polygon, float]]:
+    """Connected gap regions of the real cracks with their deepest cut (clamped to the
+    thickness)."""
+    return [(region, depth) for region, depth, _ in gap_regions(spec)]
 
 
 class _MeshBuilder:
@@ -131,27 +157,32 @@ class _MeshBuilder:
         self.normals.append(n / norm)
         self.uvs.append(np.array([uv(a), uv(b), uv(c)]))
 
-    def polygon(self, region, z: float, up: bool, uv) -> None:
-        """Triangulates a planar region at height z facing +z (up) or −z."""
-        for tri in shapely.constrained_delaunay_triangles(region).geoms:
-            a, b, c = (np.array([x, y, z]) for x, y in list(tri.exterior.coords)[:3])
-            ccw = np.cross(b - a, c - a)[2] > 0
+    def surface(self, triangles: list[np.ndarray], z_of, up: bool, uv) -> None:
+        """Triangles (each (3, 2) in the plane) lifted to the heights ``z_of(x, y)``, facing +z
+        (up) or −z."""
+        for tri in triangles:
+            a, b, c = (np.array([x, y, z_of(x, y)]) for x, y in tri)
+            ccw = ((tri[1][0] - tri[0][0]) * (tri[2][1] - tri[0][1])
+                   - (tri[1][1] - tri[0][1]) * (tri[2][0] - tri[0][0])) > 0
             if ccw != up:
                 b, c = c, b
             self.triangle(a, b, c, uv)
 
-    def wall(self, ring, z_top: float, z_bottom: float, material_on_left: bool, uv) -> None:
-        """Vertical quads along a closed ring. The outward normal points away from the material."""
-        coords = np.asarray(ring.coords)[:-1]
-        for i in range(len(coords)):
-            p, q = coords[i], coords[(i + 1) % len(coords)]
-            if not material_on_left:
-                p, q = q, p
-            # Walking p→q with material on the left, the outward normal is to the right.
-            p0, q0 = np.array([*p, z_bottom]), np.array([*q, z_bottom])
-            p1, q1 = np.array([*p, z_top]), np.array([*q, z_top])
-            self.triangle(p0, q1, p1, uv)
-            self.triangle(p0, q0, q1, uv)
+    def wall(self, p, q, zs_p: list[float], zs_q: list[float], uv) -> None:
+        """The vertical face over the segment p→q whose material is on the left of p→q (its
+        outward normal points right), spanning the heights ``zs_p`` at p and ``zs_q`` at q
+        (ascending: every height at which another face meets that vertical edge, so edges
+        match). Triangulated as a strip up the two sides."""
+        left = [np.array([*p, z]) for z in zs_p]
+        right = [np.array([*q, z]) for z in zs_q]
+        i = j = 0
+        while i < len(left) - 1 or j < len(right) - 1:
+            if j < len(right) - 1 and (i == len(left) - 1 or zs_q[j + 1] <= zs_p[i + 1]):
+                self.triangle(left[i], right[j], right[j + 1], uv)
+                j += 1
+            else:
+                self.triangle(left[i], right[j], left[i + 1], uv)
+                i += 1
 
     def mesh(self) -> TriMesh:
         return TriMesh(np.array(self.vertices), np.array(self.faces), np.array(self.normals),
@@ -165,7 +196,17 @@ def _atlas_size(spec: StructureSpec) -> tuple[int, int, int]:
     return width, top + BAND_PX, top
 
 
+def _key(x: float, y: float) -> tuple[float, float]:
+    return round(float(x), WELD_DIGITS), round(float(y), WELD_DIGITS)
+
+
+def _triangulate(face: Polygon) -> list[np.ndarray]:
+    return [np.asarray(tri.exterior.coords)[:3]
+            for tri in shapely.constrained_delaunay_triangles(face).geoms]
+
+
 def build_mesh(spec: StructureSpec) -> TriMesh:
+    """The part as a watertight height field (see the module docstring)."""
     sx, sy, t = spec.size_m
     _, height, top = _atlas_size(spec)
     band_v = BAND_PX / height
@@ -179,21 +220,72 @@ def build_mesh(spec: StructureSpec) -> TriMesh:
     def side_uv(_):
         return (0.75, band_v / 2)
 
-    part = spec.part_outline()
-    regions = crack_regions(spec)
-    gaps = unary_union([r for r, _ in regions]) if regions else Polygon()
-    through = unary_union([r for r, d in regions if d >= t]) if regions else Polygon()
+    part = shapely.geometry.polygon.orient(spec.part_outline())
+    regions = gap_regions(spec)
+    gaps = unary_union([r for r, _, _ in regions]) if regions else Polygon()
+    through = unary_union([r for r, _, cut in regions if cut]) if regions else Polygon()
+    # Every face of the top face's arrangement shares the noded vertices of its neighbours.
+    lines = unary_union([part.exterior] + [ring for r, _, _ in regions
+                                           for ring in (r.exterior, *r.interiors)])
+    faces = [shapely.geometry.polygon.orient(f) for f in polygonize(lines)]
+    kinds = []                        # "material", "gap" or "through" per face
+    for face in faces:
+        inside = face.representative_point()
+        kinds.append("through" if through.contains(inside) else
+                     "gap" if gaps.contains(inside) else "material")
+    gap_xy = np.array([c for face, kind in zip(faces, kinds) if kind == "gap"
+                       for c in shapely.get_coordinates(face)]).reshape(-1, 2)
+    floor_z = dict(zip((_key(x, y) for x, y in gap_xy),
+                       -np.minimum(spec.depth_at(gap_xy), t - FLOOR_SKIN_M)))
+
+    def top_z(face: int | None, x: float, y: float) -> float:
+        """Height of the solid's top over (x, y) in a face (None: outside the part)."""
+        kind = kinds[face] if face is not None else "through"
+        return 0.0 if kind == "material" else floor_z[_key(x, y)] if kind == "gap" else -t
+
     builder = _MeshBuilder()
-    builder.polygon(part.difference(gaps), 0.0, True, top_uv)
-    builder.polygon(part.difference(through), -t, False, side_uv)
-    builder.wall(shapely.geometry.polygon.orient(part).exterior, 0.0, -t, True, side_uv)
-    for region, depth in regions:
-        if depth < t:
-            builder.polygon(region, -depth, True, gap_uv)
-        # orient() makes exteriors counter-clockwise: the gap is on their left, material right.
-        builder.wall(region.exterior, 0.0, -depth, False, gap_uv)
-        for hole in region.interiors:
-            builder.wall(hole, 0.0, -depth, False, gap_uv)
+    for i, (face, kind) in enumerate(zip(faces, kinds)):
+        if kind == "through":
+            continue
+        triangles = _triangulate(face)
+        builder.surface(triangles, lambda x, y, i=i: top_z(i, x, y), True,
+                        top_uv if kind == "material" else gap_uv)
+        builder.surface(triangles, lambda x, y: -t, False, side_uv)
+
+    # Walk every face's rings with the face on the left; an edge's right side is the face that
+    # walks it the other way, or the outside of the part.
+    owner: dict[tuple, int] = {}
+    heights: dict[tuple, set[float]] = {}
+    edges = []
+    for i, face in enumerate(faces):
+        for ring in (face.exterior, *face.interiors):
+            coords = np.asarray(ring.coords)
+            for (ax, ay), (bx, by) in zip(coords[:-1], coords[1:]):
+                a, b = _key(ax, ay), _key(bx, by)
+                owner[(a, b)] = i
+                edges.append((i, a, b))
+                heights.setdefault(a, {-t}).add(top_z(i, *a))
+    for i, a, b in edges:
+        j = owner.get((b, a))
+        if j is not None and j < i:
+            continue
+        za_i, zb_i, za_j, zb_j = top_z(i, *a), top_z(i, *b), top_z(j, *a), top_z(j, *b)
+        if za_i == za_j and zb_i == zb_j:
+            continue
+        if za_i >= za_j and zb_i >= zb_j:
+            high, low, p, q = i, j, a, b
+        elif za_i <= za_j and zb_i <= zb_j:
+            high, low, p, q = j, i, b, a
+        else:
+            raise ValueError(f"faces {i} and {j} cross in height along the edge {a}–{b}")
+
+        def span(v, high=high, low=low):
+            lo, hi = top_z(low, *v), top_z(high, *v)
+            return sorted(z for z in heights[v] if lo <= z <= hi)
+
+        # A wall down into a gap takes the gap's shade; the part's sides (also below a floor
+        # that runs off the part) the side colour.
+        builder.wall(p, q, span(p), span(q), gap_uv if low is not None else side_uv)
     mesh = builder.mesh()
     check_watertight(mesh)
     return mesh
@@ -254,6 +346,26 @@ def rasterize(geometry, spec: StructureSpec, shape: tuple[int, int]) -> np.ndarr
     return mask.astype(np.float32) / 255.0
 
 
+def _place_photo(layer: PhotoLayer, spec: StructureSpec, shape: tuple[int, int],
+                 interpolation: int) -> tuple[np.ndarray, np.ndarray]:
+    """A placed photo resampled onto the top-face texture: its colours (0..1) and its crack
+    mask's coverage (0..1, 0 outside the photo's rectangle)."""
+    sx, sy = spec.size_m[0], spec.size_m[1]
+    k_col = layer.m_per_px[0] * TEXTURE_PX_PER_M
+    k_row = layer.m_per_px[1] * TEXTURE_PX_PER_M
+    col0 = (layer.center_m[0] - layer.size_m[0] / 2 + sx / 2) * TEXTURE_PX_PER_M
+    row0 = (sy / 2 - layer.center_m[1] - layer.size_m[1] / 2) * TEXTURE_PX_PER_M
+    # Pixel-edge coordinates scale exactly; OpenCV indexes pixel centres, half a pixel in.
+    warp = np.array([[k_col, 0.0, col0 + 0.5 * k_col - 0.5],
+                     [0.0, k_row, row0 + 0.5 * k_row - 0.5]])
+    size = (shape[1], shape[0])
+    colours = cv2.warpAffine(layer.image.astype(np.float32) / 255.0, warp, size,
+                             flags=interpolation, borderMode=cv2.BORDER_REPLICATE)
+    coverage = cv2.warpAffine(layer.mask.astype(np.float32), warp, size, flags=cv2.INTER_LINEAR,
+                              borderMode=cv2.BORDER_CONSTANT, borderValue=0.0)
+    return colours, np.clip(coverage, 0.0, 1.0)
+
+
 def render_texture(spec: StructureSpec) -> np.ndarray:
     """The atlas as an RGB uint8 image."""
     width, height, top = _atlas_size(spec)
@@ -263,7 +375,10 @@ def render_texture(spec: StructureSpec) -> np.ndarray:
     speckle = rng.standard_normal((top, width)).astype(np.float32)
     speckle = cv2.GaussianBlur(speckle, (0, 0), 0.8)
     shade = 1.0 + 0.07 * mottling + 0.03 * speckle / (speckle.std() + 1e-9)
-    image = base[None, None, :] * shade[:, :, None]
+    if spec.photo is not None:
+        image = _place_photo(spec.photo.layer, spec, (top, width), cv2.INTER_CUBIC)[0]
+    else:
+        image = base[None, None, :] * shade[:, :, None]
     for stain in spec.stains:
         disk = Polygon(shapely.Point(stain.center_m).buffer(stain.radius_m, quad_segs=16))
         alpha = rasterize(disk, spec, (top, width))
@@ -273,6 +388,9 @@ def render_texture(spec: StructureSpec) -> np.ndarray:
     for fake in spec.fakes:
         alpha = rasterize(fake.outline(), spec, (top, width))
         paint = np.asarray(fake.color, np.float32) * (1.0 + 0.05 * mottling[..., None])
+        image = image * (1 - alpha[..., None]) + paint * alpha[..., None]
+    for layer in spec.photo_fakes:
+        paint, alpha = _place_photo(layer, spec, (top, width), cv2.INTER_LINEAR)
         image = image * (1 - alpha[..., None]) + paint * alpha[..., None]
     band = np.empty((BAND_PX, width, 3), np.float32)
     band[:, : width // 2] = base * GAP_SHADE
@@ -321,26 +439,54 @@ def _mark_record(kind: str, index: int, mark: Mark) -> dict:
             "outline_m": _polygons(mark.outline())}
 
 
+def _photo_records(kind: str, first: int, layer: PhotoLayer, source: str) -> list[dict]:
+    records = []
+    for k, edge in enumerate(layer.centrelines()):
+        records.append({"id": f"{kind}{first + k}", "kind": kind, "source": source,
+                        "centreline_m": edge["centreline_m"].round(7).tolist(),
+                        "widths_m": edge["widths_m"].round(7).tolist(),
+                        "length_m": round(edge["length_m"], 7),
+                        "outline_m": [_rings(p) for p in edge["outline"]]})
+    return records
+
+
 def ground_truth(spec: StructureSpec) -> dict:
-    regions = crack_regions(spec)
+    """The structure's ground truth (structure frame, metres): real cracks and fakes with their
+    centrelines, per-point widths (and depths, for real cracks) and outlines; the gap regions
+    with their deepest cut; and notes on what the build left out of its inputs."""
+    regions = gap_regions(spec)
+    through = unary_union([r for r, _, cut in regions if cut]) if regions else Polygon()
+    t = spec.thickness_m
     cracks = []
     for i, crack in enumerate(spec.cracks):
         record = _mark_record("real", i, crack)
-        depth = min(crack.depth_m, spec.thickness_m)
-        record.update(depth_m=depth, through=bool(depth >= spec.thickness_m))
+        record.update(depth_m=min(crack.depth_m, t),
+                      depths_m=np.minimum(crack.depths_m, t).round(7).tolist(),
+                      through=bool(through.intersects(crack.outline())))
         cracks.append(record)
+    if spec.photo is not None:
+        for record in _photo_records("real", len(cracks), spec.photo.layer, "photo"):
+            depth = spec.photo.depth_m
+            record.update(depth_m=depth, depths_m=[depth] * len(record["centreline_m"]),
+                          through=False)
+            cracks.append(record)
     fakes = []
     for i, fake in enumerate(spec.fakes):
         record = _mark_record("fake", i, fake)
         record["color"] = list(fake.color)
         fakes.append(record)
+    for i, layer in enumerate(spec.photo_fakes):
+        for record in _photo_records("fake", len(fakes), layer, f"photo_fakes[{i}]"):
+            record["color"] = list(layer.crack_color())
+            fakes.append(record)
     return {
         "name": spec.name,
         "frame": "S: origin at the centre of the top face, x along size[0], z up; metres",
         "size_m": list(spec.size_m),
         "real_cracks": cracks,
         "fakes": fakes,
-        "gap_regions": [{"depth_m": d, **_rings(r)} for r, d in regions],
+        "gap_regions": [{"depth_m": d, "through": cut, **_rings(r)} for r, d, cut in regions],
+        "notes": spec.notes(),
     }
 
 
@@ -397,8 +543,12 @@ def build_structure(spec: StructureSpec, out_dir: str | Path) -> StructureFiles:
 
 def structure_files(spec: StructureSpec) -> StructureFiles:
     """The built files of a spec, from the cache when the same spec was built before."""
-    digest = hashlib.sha256(
-        (spec.to_yaml() + f"builder={BUILDER_VERSION}").encode()).hexdigest()[:12]
+    photos = [spec.photo.layer] if spec.photo is not None else []
+    photos += list(spec.photo_fakes)
+    # A photo edited in place makes a different structure.
+    digest = hashlib.sha256((spec.to_yaml() + f"builder={BUILDER_VERSION}"
+                             + "".join(layer.sha256 for layer in photos)).encode()
+                            ).hexdigest()[:12]
     folder = cache_dir() / "structures" / f"{spec.name}-{digest}"
     files = StructureFiles(name=spec.name, folder=folder, obj=folder / f"{spec.name}.obj",
                            texture=folder / f"{spec.name}_texture.png",

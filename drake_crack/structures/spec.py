@@ -11,7 +11,7 @@ color: [0.78, 0.76, 0.72]          # base RGB 0..1
 cracks:                            # real cracks: gaps cut into the part
   - points: [[-0.05, 0.0], [-0.02, 0.004], [0.01, -0.002]]   # centreline
     width: 0.0015                  # surface width; or one width per point
-    depth: 0.012                   # cut depth; >= thickness means through
+    depth: 0.012                   # cut depth, or one per point; >= thickness means through
 fakes:                             # painted marks: colour only, no geometry
   - points: [[0.02, 0.03], [0.06, 0.028]]
     width: 0.002
@@ -24,6 +24,26 @@ stains:                            # optional soft blotches in the print texture
 texture_seed: 0                    # optional: seeds the print texture
 ```
 
+A spec may instead (or as well) take its top face from a labelled crack photo, its real cracks
+from the photo's label mask, and painted look-alikes from other photos' cracks:
+
+```yaml
+name: p001
+size: [0.144, 0.096, 0.012]        # x, y to the photo's aspect; color defaults to the photo's
+photo: {image: 001.jpg, mask: 001.png, depth: 0.006}     # min_area (m²), scale (m/px) optional
+photo_fakes: [{image: 002.jpg, mask: 002.png, at: [0.02, 0.01], size: [0.05, 0.033]}]
+                                   # crop: [col0, row0, col1, row1] optional, a window of it
+```
+
+Photo and mask paths are relative to the spec's folder. The photo is stretched over the whole top
+face; the mask's crack regions are cut to ``depth`` (less than the thickness: a crack that runs
+off the photo runs off the part, and a through cut would split it), regions smaller than
+``min_area`` dropped and listed in ``notes``. A photo fake pastes the crack pixels of its photo,
+stretched to ``size`` and centred at ``at``, onto the face: colour only.
+
+Where cracks touch or cross, each may have its own depth: the deeper floor wins (see the mesh
+builder).
+
 Every validation error names the field, e.g. ``cracks[1].width[2]: must be > 0, got -0.001``.
 """
 
@@ -35,12 +55,15 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import shapely
 import yaml
 from shapely.geometry import LineString, Point, Polygon
 from shapely.ops import unary_union
 
 from drake_crack.errors import InputError, read_text_file
 from drake_crack.paths import STRUCTURES_DIR
+from drake_crack.structures.photo import (PhotoError, PhotoLayer, drop_specks, join_corners,
+                                          read_image, read_mask)
 
 # A crack's outline must keep this far from the part's edge so every crack is a closed gap.
 EDGE_MARGIN_M = 0.002
@@ -51,6 +74,15 @@ MAX_SIZE_M = (0.5, 0.5, 0.1)
 MAX_STAIN_RADIUS_M = 0.05
 # Circle resolution (segments per quarter turn) of the rounded joints and ends of outlines.
 OUTLINE_QUAD_SEGS = 4
+# A photo's crack regions smaller than this (m²) are label specks, dropped by default.
+PHOTO_MIN_AREA_M2 = 1e-6
+# A photo's pixels may be stretched this much more along one axis than the other (relative).
+PHOTO_ASPECT_TOLERANCE = 0.02
+# A painted photo fake keeps this clear of the real cracks (m), so labels never overlap.
+PHOTO_FAKE_CLEARANCE_M = 0.001
+# Where a point lies on a crack's outline within this (m) it takes that crack's depth: the mesh's
+# gap outline is the cracks' union grown by a few micrometres.
+DEPTH_QUERY_TOLERANCE_M = 1e-5
 # The default structures are the specs shipped in models/structures (s01 … s10).
 DEFAULT_NAMES = tuple(sorted(p.stem for p in STRUCTURES_DIR.glob("*.yaml")))
 
@@ -85,7 +117,21 @@ class Mark:
 
 @dataclass(frozen=True)
 class Crack(Mark):
-    depth_m: float = 0.0
+    depths_m: np.ndarray          # (N,) cut depth at each centreline point, metres
+
+    @property
+    def depth_m(self) -> float:
+        """The deepest cut along the crack."""
+        return float(np.max(self.depths_m))
+
+    def depth_at(self, points_m: np.ndarray) -> np.ndarray:
+        """Cut depth (m) at points (N, 2): the depth of the nearest centreline point, linear
+        between the spec's points."""
+        line = LineString(self.points_m)
+        along = shapely.line_locate_point(line, shapely.points(np.asarray(points_m, float)))
+        stations = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(self.points_m,
+                                                                          axis=0), axis=1))])
+        return np.interp(along, stations, self.depths_m)
 
 
 @dataclass(frozen=True)
@@ -101,6 +147,14 @@ class Stain:
     opacity: float
 
 
+@dataclass(frozen=True, eq=False)
+class PhotoCracks:
+    """The real cracks of a photo structure: its label mask's regions, cut to one depth."""
+
+    layer: PhotoLayer
+    depth_m: float
+
+
 @dataclass(frozen=True)
 class StructureSpec:
     name: str
@@ -110,11 +164,52 @@ class StructureSpec:
     fakes: tuple[Fake, ...] = ()
     stains: tuple[Stain, ...] = ()
     texture_seed: int = 0
+    photo: PhotoCracks | None = None
+    photo_fakes: tuple[PhotoLayer, ...] = ()
     source: dict = field(default_factory=dict, compare=False, repr=False)
 
     @property
     def thickness_m(self) -> float:
         return self.size_m[2]
+
+    @property
+    def has_fakes(self) -> bool:
+        return bool(self.fakes or self.photo_fakes)
+
+    def notes(self) -> list[str]:
+        """What the build leaves out of the spec's inputs (e.g. label specks), one line each."""
+        notes = self.photo.layer.notes("photo") if self.photo is not None else []
+        for i, layer in enumerate(self.photo_fakes):
+            notes += layer.notes(f"photo_fakes[{i}]")
+        return notes
+
+    def crack_outlines(self) -> list[Polygon]:
+        """The real cracks' surface outlines: the polyline cracks', then the photo's regions."""
+        outlines = [c.outline() for c in self.cracks]
+        if self.photo is not None:
+            part = self.part_outline()
+            outlines += [r.intersection(part) for r in self.photo.layer.regions]
+        return outlines
+
+    def depth_at(self, points_m: np.ndarray) -> np.ndarray:
+        """Cut depth (m, not clamped to the thickness) at top-face points (N, 2): the deepest of
+        the cracks whose outline holds the point (within ``DEPTH_QUERY_TOLERANCE_M``), 0 off
+        every crack."""
+        points = shapely.points(np.asarray(points_m, float).reshape(-1, 2))
+        depth = np.zeros(len(points))
+        for crack in self.cracks:
+            outline = crack.outline()
+            shapely.prepare(outline)
+            near = shapely.dwithin(outline, points, DEPTH_QUERY_TOLERANCE_M)
+            if near.any():
+                depth[near] = np.maximum(depth[near], crack.depth_at(
+                    shapely.get_coordinates(points[near])))
+        if self.photo is not None:
+            regions = shapely.union_all(list(self.photo.layer.regions))
+            shapely.prepare(regions)
+            near = shapely.dwithin(regions, points, DEPTH_QUERY_TOLERANCE_M)
+            depth[near] = np.maximum(depth[near], self.photo.depth_m)
+        return depth
 
     def part_outline(self) -> Polygon:
         sx, sy = self.size_m[0] / 2, self.size_m[1] / 2
@@ -176,10 +271,10 @@ def _polyline(value: Any, where: str) -> np.ndarray:
     return points
 
 
-def _widths(value: Any, where: str, n_points: int) -> np.ndarray:
+def _per_point(value: Any, where: str, n_points: int, what: str) -> np.ndarray:
     if isinstance(value, (list, tuple)):
         if len(value) != n_points:
-            _fail(where, f"has {len(value)} widths for {n_points} points")
+            _fail(where, f"has {len(value)} {what} for {n_points} points")
         return np.array([_number(w, f"{where}[{i}]", low=0.0, strict_low=True)
                          for i, w in enumerate(value)])
     return np.full(n_points, _number(value, where, low=0.0, strict_low=True))
@@ -197,14 +292,106 @@ def _mark_geometry(data: Any, where: str, own_key: str, part: Polygon
     lie inside the part."""
     _check_keys(data, where, {"points", "width", own_key}, set())
     points = _polyline(data["points"], f"{where}.points")
-    mark = Mark(points_m=points, widths_m=_widths(data["width"], f"{where}.width", len(points)))
+    mark = Mark(points_m=points, widths_m=_per_point(data["width"], f"{where}.width",
+                                                     len(points), "widths"))
     _inside_part(mark.outline(), part, f"{where}.points")
     return mark.points_m, mark.widths_m
 
 
-def parse_spec(data: Any) -> StructureSpec:
-    """Validate a spec mapping (as loaded from YAML) and build the typed spec."""
-    _check_keys(data, "", {"name", "size", "color"}, {"cracks", "fakes", "stains", "texture_seed"})
+def _path(value: Any, where: str, base_dir: Path) -> Path:
+    if not isinstance(value, str) or not value:
+        _fail(where, f"must be a file path, got {value!r}")
+    return (base_dir / value).resolve()
+
+
+def _crop(value: Any, where: str, shape: tuple[int, int]) -> tuple[int, int, int, int]:
+    """A pixel window ``[col0, row0, col1, row1]`` (end exclusive) inside an image of ``shape``."""
+    if (not isinstance(value, (list, tuple)) or len(value) != 4
+            or not all(isinstance(v, int) and not isinstance(v, bool) for v in value)):
+        _fail(where, f"must be 4 whole pixels [col0, row0, col1, row1], got {value!r}")
+    c0, r0, c1, r1 = value
+    if not (0 <= c0 < c1 <= shape[1] and 0 <= r0 < r1 <= shape[0]):
+        _fail(where, f"{list(value)} is not a window of the {shape[1]}×{shape[0]} px photo")
+    return c0, r0, c1, r1
+
+
+def _photo_layer(data: dict, where: str, base_dir: Path, center_m, size_m, size_where: str,
+                 min_area_m2: float) -> PhotoLayer:
+    """A photo and its mask (or a ``crop`` window of both), read, checked against the rectangle
+    they are stretched over, and cleaned (see ``structures.photo``)."""
+    image_path = _path(data["image"], f"{where}.image", base_dir)
+    mask_path = _path(data["mask"], f"{where}.mask", base_dir)
+    try:
+        image = read_image(image_path, f"{where}.image")
+        mask = read_mask(mask_path, f"{where}.mask", image.shape[:2], f"{where}.image")
+    except PhotoError as e:
+        raise StructureSpecError(str(e)) from None
+    if "crop" in data:
+        c0, r0, c1, r1 = _crop(data["crop"], f"{where}.crop", mask.shape)
+        image, mask = image[r0:r1, c0:c1], mask[r0:r1, c0:c1]
+    rows, cols = mask.shape
+    photo_aspect, size_aspect = cols / rows, size_m[0] / size_m[1]
+    if abs(size_aspect / photo_aspect - 1.0) > PHOTO_ASPECT_TOLERANCE:
+        _fail(size_where, f"{size_m[0]:g} × {size_m[1]:g} m has the aspect {size_aspect:.3f}, but "
+                          f"{where}.image is {cols}×{rows} px ({photo_aspect:.3f}); the photo "
+                          "would be stretched")
+    if not mask.any():
+        window = f" in {where}.crop" if "crop" in data else ""
+        _fail(f"{where}.mask", f"{mask_path} has no crack pixels{window} (crack = above half of "
+                               "full scale, e.g. 255)")
+    pixel_area_m2 = size_m[0] / cols * size_m[1] / rows
+    cleaned, dropped = drop_specks(join_corners(mask), min_area_m2 / pixel_area_m2)
+    if not cleaned.any():
+        _fail(f"{where}.mask", f"every crack region of {mask_path} is smaller than "
+                               f"{min_area_m2 * 1e6:g} mm² ({where}.min_area)")
+    return PhotoLayer(image_path=image_path, mask_path=mask_path,
+                      center_m=tuple(float(v) for v in center_m),
+                      size_m=tuple(float(v) for v in size_m), image=image, mask=cleaned,
+                      min_area_m2=min_area_m2, dropped_px=dropped)
+
+
+def _photo(data: Any, size: tuple[float, float, float], base_dir: Path) -> PhotoCracks:
+    _check_keys(data, "photo", {"image", "mask", "depth"}, {"min_area", "scale"})
+    depth = _number(data["depth"], "photo.depth", low=0.0, strict_low=True)
+    if depth >= size[2]:
+        _fail("photo.depth", f"must be less than the thickness size[2] = {size[2]:g} m, got "
+                             f"{depth:g} (a photo's crack may run off the part; cut through, it "
+                             "would split it)")
+    min_area = _number(data.get("min_area", PHOTO_MIN_AREA_M2), "photo.min_area", low=0.0)
+    layer = _photo_layer(data, "photo", base_dir, (0.0, 0.0), size[:2], "size", min_area)
+    if "scale" in data:
+        scale = _number(data["scale"], "photo.scale", low=0.0, strict_low=True)
+        expected = (layer.shape_px[1] * scale, layer.shape_px[0] * scale)
+        if not np.allclose(size[:2], expected, rtol=PHOTO_ASPECT_TOLERANCE):
+            _fail("size", f"[{size[0]:g}, {size[1]:g}] disagrees with photo.scale {scale:g} m/px "
+                          f"× {layer.shape_px[1]}×{layer.shape_px[0]} px = "
+                          f"[{expected[0]:g}, {expected[1]:g}]")
+    return PhotoCracks(layer=layer, depth_m=depth)
+
+
+def _photo_fake(data: Any, where: str, part: Polygon, real: Polygon, base_dir: Path
+                ) -> PhotoLayer:
+    _check_keys(data, where, {"image", "mask", "at", "size"}, {"min_area", "crop"})
+    at = _vector(data["at"], f"{where}.at", 2)
+    size = _vector(data["size"], f"{where}.size", 2, low=0.0, strict_low=True)
+    min_area = _number(data.get("min_area", PHOTO_MIN_AREA_M2), f"{where}.min_area", low=0.0)
+    layer = _photo_layer(data, where, base_dir, at, size, f"{where}.size", min_area)
+    painted = shapely.union_all(list(layer.regions))
+    if not part.buffer(-EDGE_MARGIN_M).contains(painted):
+        _fail(f"{where}.at", f"the painted cracks leave the part (they must keep "
+                             f"{EDGE_MARGIN_M * 1e3:g} mm inside the edge)")
+    if painted.intersects(real.buffer(PHOTO_FAKE_CLEARANCE_M)):
+        _fail(f"{where}.at", f"the painted cracks come within {PHOTO_FAKE_CLEARANCE_M * 1e3:g} mm "
+                             "of a real crack")
+    return layer
+
+
+def parse_spec(data: Any, base_dir: str | Path | None = None) -> StructureSpec:
+    """Validate a spec mapping (as loaded from YAML) and build the typed spec. Photo paths are
+    relative to ``base_dir`` (the spec file's folder; the working folder when None)."""
+    _check_keys(data, "", {"name", "size"}, {"color", "cracks", "fakes", "stains", "texture_seed",
+                                             "photo", "photo_fakes"})
+    base_dir = Path(base_dir) if base_dir is not None else Path.cwd()
     name = data["name"]
     if not isinstance(name, str) or not re.fullmatch(r"[A-Za-z0-9_\-]+", name):
         _fail("name", f"must be letters, digits, '_' or '-', got {name!r}")
@@ -212,32 +399,41 @@ def parse_spec(data: Any) -> StructureSpec:
     for i, (value, most) in enumerate(zip(size, MAX_SIZE_M)):
         if value > most:
             _fail(f"size[{i}]", f"must be <= {most:g} m, got {value:g}")
-    color = _color(data["color"], "color")
+    photo = _photo(data["photo"], size, base_dir) if "photo" in data else None
+    if "color" in data:
+        color = _color(data["color"], "color")
+    elif photo is not None:
+        color = photo.layer.background_color()
+    else:
+        _fail("color", "missing (only a photo structure takes its colour from its photo)")
     seed = data.get("texture_seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         _fail("texture_seed", f"must be a non-negative integer, got {seed!r}")
-    spec = StructureSpec(name=name, size_m=size, color=color, texture_seed=seed, source=data)
-    part = spec.part_outline()
+    part = StructureSpec(name=name, size_m=size, color=color).part_outline()
 
     cracks = []
     for i, c in enumerate(data.get("cracks") or []):
         where = f"cracks[{i}]"
-        crack = Crack(*_mark_geometry(c, where, "depth", part),
-                      depth_m=_number(c["depth"], f"{where}.depth", low=0.0, strict_low=True))
-        cracks.append(crack)
-    for i, a in enumerate(cracks):
-        for j in range(i):
-            b = cracks[j]
-            if a.outline().intersects(b.outline()) and not np.isclose(
-                    min(a.depth_m, spec.thickness_m), min(b.depth_m, spec.thickness_m)):
-                _fail(f"cracks[{i}].depth", f"{a.depth_m:g} differs from the depth {b.depth_m:g} "
-                                            f"of cracks[{j}], which it touches")
+        points, widths = _mark_geometry(c, where, "depth", part)
+        depths = _per_point(c["depth"], f"{where}.depth", len(points), "depths")
+        cracks.append(Crack(points, widths, depths_m=depths))
 
     fakes = []
     for i, f in enumerate(data.get("fakes") or []):
         where = f"fakes[{i}]"
         fakes.append(Fake(*_mark_geometry(f, where, "color", part),
                           color=_color(f["color"], f"{where}.color")))
+
+    photo_fakes = []
+    photo_fake_data = data.get("photo_fakes") or []
+    if not isinstance(photo_fake_data, list):
+        _fail("photo_fakes", f"must be a list, got {type(photo_fake_data).__name__}")
+    if photo_fake_data:
+        real = shapely.union_all(StructureSpec(name=name, size_m=size, color=color,
+                                               cracks=tuple(cracks), photo=photo)
+                                 .crack_outlines())
+        for i, f in enumerate(photo_fake_data):
+            photo_fakes.append(_photo_fake(f, f"photo_fakes[{i}]", part, real, base_dir))
 
     stains = []
     for i, s in enumerate(data.get("stains") or []):
@@ -249,8 +445,27 @@ def parse_spec(data: Any) -> StructureSpec:
                             color=_color(s["color"], f"{where}.color"),
                             opacity=_number(s.get("opacity", 0.5), f"{where}.opacity", low=0.0,
                                             high=1.0)))
+    source = _resolved_source(data, photo, photo_fakes)
     return StructureSpec(name=name, size_m=size, color=color, cracks=tuple(cracks),
-                         fakes=tuple(fakes), stains=tuple(stains), texture_seed=seed, source=data)
+                         fakes=tuple(fakes), stains=tuple(stains), texture_seed=seed,
+                         photo=photo, photo_fakes=tuple(photo_fakes), source=source)
+
+
+def _resolved_source(data: dict, photo: PhotoCracks | None, photo_fakes: list[PhotoLayer]
+                     ) -> dict:
+    """The spec as given, with photo paths made absolute so that a copy written anywhere (the
+    build folder, a cache) loads the same photos."""
+    if photo is None and not photo_fakes:
+        return data
+    source = dict(data)
+    if photo is not None:
+        source["photo"] = {**data["photo"], "image": str(photo.layer.image_path),
+                           "mask": str(photo.layer.mask_path)}
+    if photo_fakes:
+        source["photo_fakes"] = [{**f, "image": str(layer.image_path),
+                                  "mask": str(layer.mask_path)}
+                                 for f, layer in zip(data["photo_fakes"], photo_fakes)]
+    return source
 
 
 def load_spec(path: str | Path) -> StructureSpec:
@@ -262,7 +477,7 @@ def load_spec(path: str | Path) -> StructureSpec:
     except yaml.YAMLError as e:
         raise StructureSpecError(f"{path}: not valid YAML: {e}") from None
     try:
-        return parse_spec(data)
+        return parse_spec(data, base_dir=path.resolve().parent)
     except StructureSpecError as e:
         raise StructureSpecError(f"{path}: {e}") from None
 

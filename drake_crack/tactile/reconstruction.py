@@ -16,7 +16,10 @@ touches are merged into world points; ``crack_polylines`` orders an edge's centr
 the planned edge. A pad that hangs over the part's edge may show that edge as crack-like; given
 the visual edges the touch was sent to check (``near_W``), crack regions with no pixel within
 ``association_m`` of them are left out, and so are regions lying along the part's outline as the
-camera saw it (``lies_along_outline``; the outline is the plan's, from the depth image). A
+camera saw it (``lies_along_outline``; the outline is the plan's, from the depth image). Where
+a crack runs off the part, its region and the network's marks along the edge's rim are one, so
+the edge is also found where the touch felt it (``felt_part_edge``: the straight rim across the
+view near that outline) and the mask is cut there (``clip_beyond_edge``). A
 region felt by one touch that another touch pressed and did not feel is the network's, not the
 structure's (``drop_contradicted_regions``). Pure functions.
 """
@@ -38,6 +41,13 @@ from drake_crack.geometry import project_points
 
 # Crack regions smaller than this (pixels) in a tactile mask are speckle, not cracks.
 MIN_REGION_PX = 30
+# Hough lines closer than this in angle and offset are one rim of the tactile image: a rim and
+# the blur round it are ~40 px (0.9 mm) across.
+SAME_RIM_DEG = 5.0
+SAME_RIM_PX = 40.0
+# A rim is where the tactile image departs from its blur at this scale (px, σ): wider than a
+# wall's shading, so the rim stands out of it, narrow enough not to spread it.
+RIM_BLUR_PX = 8.0
 
 
 @dataclass
@@ -103,6 +113,100 @@ def lies_along_outline(region_W: np.ndarray, part_outline_W: np.ndarray, band_m:
     axis = np.linalg.eigh(xy.T @ xy)[1][:, -1]
     along = np.median(np.abs(side @ axis))
     return bool(along >= np.cos(np.radians(parallel_deg)))
+
+
+def _line_pixels(rho: float, theta: float, shape: tuple[int, int]) -> np.ndarray:
+    """(N, 2) (row, col) points, one pixel apart, of the line col·cos θ + row·sin θ = ρ inside
+    an image of ``shape``."""
+    h, w = shape
+    c, s = np.cos(theta), np.sin(theta)
+    t = np.arange(-int(np.hypot(h, w)) - abs(int(rho)), int(np.hypot(h, w)) + abs(int(rho)))
+    cols, rows = rho * c - t * s, rho * s + t * c
+    inside = (cols >= 0) & (cols <= w - 1) & (rows >= 0) & (rows <= h - 1)
+    return np.column_stack([rows[inside], cols[inside]])
+
+
+def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransform,
+                   part_outline_W: np.ndarray, band_m: float, parallel_deg: float,
+                   min_deviation: float, min_votes_fraction: float, min_span: float,
+                   wrap_px: float, geometry: GelSightGeometry = GELSIGHT) -> tuple[float, float, float] | None:
+    """The part's edge as the touch felt it, or None. Returned as ``(cos θ, sin θ, ρ)`` with
+    col·cos θ + row·sin θ − ρ > 0 on the part's side (pixels).
+
+    Candidates are the straight rims of the tactile image (where it departs from its own blur,
+    ``RIM_BLUR_PX``, by more than ``min_deviation``, 8-bit levels summed over the channels;
+    a rim's Hough lines averaged into one) running across at least ``min_votes_fraction`` of
+    the view's short side, lying (median) within ``band_m``
+    of the outline the camera saw and within ``parallel_deg`` of its nearest side. A crack's wall
+    is such a rim too; the edge's runs across the whole view (rim on at least ``min_span`` of
+    the line's length in view), a wall's only as far as the crack runs straight, and the crack
+    mask runs along a wall (within ``wrap_px``) over half its length or more. Of what is left,
+    the rim farthest out is the edge: past the part's edge there is nothing to feel. The camera's
+    outline is off by the hand-eye error and its own fit (2–4 mm measured at a part's far
+    side); the felt rim is where the edge is, to a few gel pixels."""
+    if image is None or len(part_outline_W) < 3:
+        return None
+    shape = mask.shape
+    picture = np.asarray(image, np.float32)
+    rims = (np.abs(picture - cv2.GaussianBlur(picture, (0, 0), RIM_BLUR_PX)).sum(axis=2)
+            > min_deviation).astype(np.uint8)
+    lines = cv2.HoughLines(rims, 2, np.pi / 180, int(min_votes_fraction * min(shape)))
+    if lines is None:
+        return None
+    K = webcam_K(geometry)
+    R, p = X_WC.rotation().matrix(), X_WC.translation()
+    centre_C = X_WC.inverse().multiply(part_outline_W.mean(axis=0))
+    centre_px = K @ centre_C / centre_C[2]
+    near_crack = cv2.dilate(np.asarray(mask, np.uint8),
+                            np.ones((2 * int(wrap_px) + 1,) * 2, np.uint8)).astype(bool)
+    clusters: list[list[tuple[float, float]]] = []     # each rim's Hough lines, strongest first
+    for rho, theta in lines[:, 0]:
+        for cluster in clusters:
+            r, t = cluster[0]
+            if abs(theta - t) < np.radians(SAME_RIM_DEG) and abs(rho - r) < SAME_RIM_PX:
+                cluster.append((float(rho), float(theta)))
+                break
+        else:
+            clusters.append([(float(rho), float(theta))])
+    rims_found = []                   # (ρ, θ) of each rim near the outline, strongest first
+    for cluster in clusters:
+        rho, theta = np.mean(cluster, axis=0)
+        pixels = _line_pixels(rho, theta, shape)
+        if len(pixels) < 2:
+            continue
+        points_W = pixels_to_webcam(pixels, geometry) @ R.T + p
+        gap, side = distance_to_outline(points_W, part_outline_W)
+        direction = points_W[-1, :2] - points_W[0, :2]
+        direction /= np.linalg.norm(direction)
+        if (np.median(gap) > band_m or np.median(np.abs(side @ direction))
+                < np.cos(np.radians(parallel_deg))):
+            continue
+        rims_found.append((float(rho), float(theta)))
+    best, best_out = None, -np.inf
+    for rho, theta in rims_found:
+        # Rims of other sides of the part (a corner in view) are not this side's.
+        if abs(theta - rims_found[0][1]) >= np.radians(SAME_RIM_DEG):
+            continue
+        c, s = np.cos(theta), np.sin(theta)
+        rows, cols = np.round(_line_pixels(rho, theta, shape)).astype(int).T
+        if rims[rows, cols].mean() < min_span or near_crack[rows, cols].mean() >= 0.5:
+            continue
+        sign = 1.0 if centre_px[0] * c + centre_px[1] * s - rho >= 0 else -1.0
+        # How far out this rim lies: its distance from the part's centre (pixels).
+        out = sign * (centre_px[0] * c + centre_px[1] * s - rho)
+        if out > best_out:
+            best, best_out = (sign * c, sign * s, sign * rho), out
+    return best
+
+
+def clip_beyond_edge(mask: np.ndarray, edge: tuple[float, float, float], margin_px: float
+                     ) -> np.ndarray:
+    """The mask less what lies beyond the felt edge (``felt_part_edge``) or within
+    ``margin_px`` inside it: the gel wrapping over the edge, which the network may mark where a
+    crack reaches it."""
+    c, s, rho = edge
+    rows, cols = np.indices(mask.shape)
+    return np.asarray(mask, bool) & (cols * c + rows * s - rho > margin_px)
 
 
 def crack_regions(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,

@@ -31,9 +31,10 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_crack.motion.touch_log import TouchLog
 from drake_crack.planning.contacts import ContactPlan
-from drake_crack.tactile.reconstruction import (Reconstruction, crack_regions,
-                                                drop_contradicted_regions, merge,
-                                                press_depth_m, reconstruct_touch)
+from drake_crack.station.gelsight import GELSIGHT
+from drake_crack.tactile.reconstruction import (Reconstruction, clip_beyond_edge, crack_regions,
+                                                drop_contradicted_regions, felt_part_edge,
+                                                merge, press_depth_m, reconstruct_touch)
 from drake_crack.tactile.rejection import (EdgeVerdict, RejectionParams, edge_crack_fractions,
                                            judge_edges, refine_mask)
 from drake_crack.tactile.segmenter import TactileResult, TactileResults
@@ -75,14 +76,23 @@ def _checked_edges_W(record, plan: ContactPlan) -> np.ndarray | None:
 
 def _off_the_outline(record, result: TactileResult, plan: ContactPlan, X_EC: RigidTransform,
                      params: RejectionParams) -> TactileResult:
-    """The result less the regions lying along the part's outline: a touch that felt only the
-    part's edge (a visual edge ending there, the pad hanging over) felt no crack."""
+    """The result less the regions lying along the part's outline — a touch that felt only the
+    part's edge (a visual edge ending there, the pad hanging over) felt no crack — and less
+    what lies past the edge where the touch felt it (a crack running off the part)."""
     if len(plan.part_outline_W) < 3 or not result.mask.any():
         return result
-    mask = crack_regions(result.mask, RigidTransform(record.X_WE), X_EC,
-                         press_force_N=record.press_force_N, part_outline_W=plan.part_outline_W,
-                         edge_band_m=params.edge_band_m,
+    X_WE = RigidTransform(record.X_WE)
+    mask = crack_regions(result.mask, X_WE, X_EC, press_force_N=record.press_force_N,
+                         part_outline_W=plan.part_outline_W, edge_band_m=params.edge_band_m,
                          edge_parallel_deg=params.edge_parallel_deg)
+    if mask.any():
+        wrap_px = params.edge_wrap_m / (GELSIGHT.view_width_m / GELSIGHT.image_width_px)
+        edge = felt_part_edge(record.image, mask, X_WE @ X_EC, plan.part_outline_W,
+                              params.edge_line_band_m, params.edge_parallel_deg,
+                              params.edge_line_deviation, params.edge_line_votes_fraction,
+                              params.edge_line_span, wrap_px)
+        if edge is not None:
+            mask = clip_beyond_edge(mask, edge, wrap_px)
     return TactileResult(result.index, mask, float(mask.mean()))
 
 

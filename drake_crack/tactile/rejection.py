@@ -28,6 +28,17 @@ class RejectionParams:
     # and the gel's wrap round the edge (≈ 2 mm each).
     edge_band_m: float = 0.004
     edge_parallel_deg: float = 20.0
+    # The edge as the touch felt it (``felt_part_edge``): a straight rim of the tactile image
+    # departing from its blur by this much (8-bit levels over the channels), with votes of at
+    # least this share of the view's short side, present along this share of its length in
+    # view, within this band of the outline (m; the outline is measured 2–4 mm off at a part's
+    # far side); crack pixels past it, or this near it (m: the gel's wrap and the rim's width),
+    # are the edge's, not a crack's.
+    edge_line_deviation: float = 12.0
+    edge_line_votes_fraction: float = 0.5
+    edge_line_span: float = 0.8
+    edge_line_band_m: float = 0.006
+    edge_wrap_m: float = 0.0005
     # A felt region another touch pressed (this share of it inside that view, this far in from
     # its border) and did not feel (under this share within the tolerance of its crack), and no
     # touch felt, is the network's (``drop_contradicted_regions``).

@@ -89,7 +89,7 @@ def evaluate_vision(weights: str | Path = DEFAULT_VISION_WEIGHTS, scenario_path:
         pred = (predict_probability(model, capture.rgb, autocast, config.input_scale) >
                 config.threshold_for(rendered=True))
         item = {"pred": pred, "truth": labels.real, "roi": labels.part, "fake": labels.fake}
-        groups["with_fakes" if resolve_spec(name).fakes else "without_fakes"].append(item)
+        groups["with_fakes" if resolve_spec(name).has_fakes else "without_fakes"].append(item)
         per_image.append({"structure": name, "view": view,
                           "iou": metrics.iou(pred, labels.real),
                           "pix_acc": metrics.pixel_accuracy(pred, labels.real, labels.part)})
