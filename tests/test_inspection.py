@@ -174,10 +174,13 @@ def test_a_protective_stop_mid_inspection_ends_the_run_truthfully(run, tmp_path)
 def test_a_signalled_run_says_where_it_stopped(run, tmp_path, signal_number):
     _, sim_out = run
     out = tmp_path / "signalled"
+    # A job started in the background of a shell inherits SIGINT ignored; a user's Ctrl-C
+    # reaches a foreground run, which this one stands for.
     process = subprocess.Popen(
         [sys.executable, "-m", "drake_crack.cli", "inspect", "--structure",
          str(sim_out.parent / "tiny.yaml"), "--out", str(out)],
-        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+        stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     manifest = out / "touches" / "manifest.jsonl"
     deadline = time.monotonic() + 240.0
     while not (manifest.exists() and manifest.read_text().count("\n") >= 2):
