@@ -161,50 +161,89 @@ def test_a_photo_structure_cuts_its_mask_and_paints_its_fake(photos, tmp_path):
     assert np.median(texture[rows, cols]) < 0.5 * np.median(texture)
 
 
-def test_photo_paths_are_relative_to_the_spec_and_the_cache_follows_the_photo(photos, tmp_path):
+def test_photo_paths_are_relative_to_the_spec_and_the_cache_follows_the_photo(photos, tmp_path,
+                                                                              monkeypatch):
+    from drake_crack.structures.build import structure_files
+
     root, _ = photos
-    (root / "pa.yaml").write_text(yaml.safe_dump(_photo_spec(root)))
-    spec = load_spec(root / "pa.yaml")
-    assert spec.photo.layer.image_path == (root / "images" / "a.jpg").resolve()
+    folder = tmp_path / "mine"
+    (folder / "masks").mkdir(parents=True)
+    (folder / "images").mkdir()
+    for kind, suffix in (("images", "jpg"), ("masks", "png")):
+        (folder / kind / f"a.{suffix}").write_bytes((root / kind / f"a.{suffix}").read_bytes())
+    (folder / "pa.yaml").write_text(yaml.safe_dump(_photo_spec(folder)))
+    spec = load_spec(folder / "pa.yaml")
+    assert spec.photo.layer.image_path == (folder / "images" / "a.jpg").resolve()
     # The spec's copy in the build folder loads the same photo from anywhere.
     files = build_structure(spec, tmp_path / "built")
     again = load_spec(files.folder / "pa.yaml")
     assert again.photo.layer.image_path == spec.photo.layer.image_path
+    # A mask edited in place makes another structure in the cache.
+    monkeypatch.setenv("DRAKE_CRACK_CACHE", str(tmp_path / "cache"))
+    before = structure_files(spec).folder
+    mask = cv2.imread(str(folder / "masks" / "a.png"), cv2.IMREAD_GRAYSCALE)
+    mask[5:9, 100:140] = 255
+    cv2.imwrite(str(folder / "masks" / "a.png"), mask)
+    after = structure_files(load_spec(folder / "pa.yaml")).folder
+    assert before != after and before.exists() and after.exists()
+
+
+def _fake(**extra) -> list[dict]:
+    return [{"image": "images/b.jpg", "mask": "masks/b.png", **extra}]
 
 
 @pytest.mark.parametrize("change, field", [
-    (lambda d: d["photo"].update(image="images/missing.jpg"), "photo.image"),
-    (lambda d: d["photo"].update(mask="masks/small.png"), "photo.mask"),
-    (lambda d: d["photo"].update(mask="masks/empty.png"), "photo.mask"),
-    (lambda d: d.update(size=[0.12, 0.06, 0.012]), "size"),
-    (lambda d: d["photo"].update(scale=0.0), "photo.scale"),
-    (lambda d: d["photo"].update(scale=0.001), "size"),
-    (lambda d: d["photo"].update(depth=0.012), "photo.depth"),
-    (lambda d: d["photo"].update(depth=-0.001), "photo.depth"),
-    (lambda d: d["photo"].update(min_area=1.0), "photo.mask"),
-    (lambda d: d["photo"].pop("depth"), "photo.depth"),
-    (lambda d: d.update(photo_fakes=[{"image": "images/b.jpg", "mask": "masks/b.png",
-                                      "at": [0.0, 0.0], "size": [0.0, 0.02]}]),
+    (lambda d, bad: d["photo"].update(image="images/missing.jpg"), "photo.image"),
+    (lambda d, bad: d["photo"].update(mask=str(bad / "small.png")), "photo.mask"),
+    (lambda d, bad: d["photo"].update(mask=str(bad / "empty.png")), "photo.mask"),
+    (lambda d, bad: d["photo"].update(mask=str(bad / "full.png")), "photo.mask"),
+    (lambda d, bad: d.update(size=[0.12, 0.06, 0.012]), "size"),
+    (lambda d, bad: d["photo"].update(scale=0.0), "photo.scale"),
+    (lambda d, bad: d["photo"].update(scale=0.001), "size"),
+    (lambda d, bad: d["photo"].update(depth=0.012), "photo.depth"),
+    (lambda d, bad: d["photo"].update(depth=-0.001), "photo.depth"),
+    (lambda d, bad: d["photo"].update(min_area=1.0), "photo.mask"),
+    (lambda d, bad: d["photo"].pop("depth"), "photo.depth"),
+    (lambda d, bad: d["photo"].update(image=3), "photo.image"),
+    (lambda d, bad: d["photo"].update(image="a\0b.jpg"), "photo.image"),
+    (lambda d, bad: d.update(photo="images/a.jpg"), "photo"),
+    (lambda d, bad: d.update(photo_fakes=["images/b.jpg"]), "photo_fakes[0]"),
+    (lambda d, bad: d.update(photo_fakes=_fake(at=[0.0, 0.0], size=[0.0, 0.02])),
      "photo_fakes[0].size[0]"),
-    (lambda d: d.update(photo_fakes=[{"image": "images/b.jpg", "mask": "masks/b.png",
-                                      "at": [0.05, 0.0], "size": [0.06, 0.04]}]),
+    (lambda d, bad: d.update(photo_fakes=_fake(at=[0.05, 0.0], size=[0.06, 0.04])),
      "photo_fakes[0].at"),
-    (lambda d: d.update(photo_fakes=[{"image": "images/b.jpg", "mask": "masks/b.png",
-                                      "at": [0.0, 0.0], "size": [0.06, 0.04]}]),
+    (lambda d, bad: d.update(photo_fakes=_fake(at=[0.0, 0.0], size=[0.06, 0.04])),
      "photo_fakes[0].at"),
-    (lambda d: d.update(photo_fakes=[{"image": "images/b.jpg", "mask": "masks/b.png",
-                                      "crop": [0, 0, 500, 10], "at": [0.0, 0.0],
-                                      "size": [0.06, 0.04]}]), "photo_fakes[0].crop"),
+    (lambda d, bad: d.update(photo_fakes=_fake(crop=[0, 0, 500, 10], at=[0.0, 0.0],
+                                               size=[0.06, 0.04])), "photo_fakes[0].crop"),
 ])
-def test_bad_photo_specs_fail_naming_the_field(photos, change, field):
+def test_bad_photo_specs_fail_naming_the_field(photos, tmp_path, change, field):
     root, _ = photos
-    cv2.imwrite(str(root / "masks" / "small.png"), np.zeros((10, 10), np.uint8))
-    cv2.imwrite(str(root / "masks" / "empty.png"), np.zeros(PHOTO_PX, np.uint8))
-    data = _photo_spec(root)
-    change(data)
+    cv2.imwrite(str(tmp_path / "small.png"), np.zeros((10, 10), np.uint8))
+    cv2.imwrite(str(tmp_path / "empty.png"), np.zeros(PHOTO_PX, np.uint8))
+    cv2.imwrite(str(tmp_path / "full.png"), np.full(PHOTO_PX, 255, np.uint8))
+    data = json.loads(json.dumps(_photo_spec(root)))
+    change(data, tmp_path)
     with pytest.raises(StructureSpecError) as error:
         parse_spec(data, base_dir=root)
     assert str(error.value).startswith(field + ":"), str(error.value)
+
+
+def test_a_mask_with_an_alpha_channel_reads_its_colour_channels(photos, tmp_path):
+    root, masks = photos
+    grey = cv2.imread(str(root / "masks" / "a.png"), cv2.IMREAD_GRAYSCALE)
+    rgba = np.dstack([grey, grey, grey, np.full_like(grey, 255)])
+    cv2.imwrite(str(tmp_path / "a_rgba.png"), rgba)
+    data = _photo_spec(root)
+    data["photo"] = {**data["photo"], "image": str(root / "images" / "a.jpg"),
+                     "mask": str(tmp_path / "a_rgba.png")}
+    spec = parse_spec(data)
+    np.testing.assert_array_equal(spec.photo.layer.mask, load_spec_mask(root))
+
+
+def load_spec_mask(root):
+    data = _photo_spec(root)
+    return parse_spec(data, base_dir=root).photo.layer.mask
 
 
 def test_make_photo_structures_writes_a_spec_per_photo(photos, tmp_path):
@@ -242,3 +281,7 @@ def test_bench_takes_a_folder_of_specs(tmp_path):
     (tmp_path / "empty").mkdir()
     with pytest.raises(InputError, match="holds no"):
         expand_structures([str(tmp_path / "empty")])
+    from drake_crack.evaluation.bench import run_bench
+
+    with pytest.raises(InputError, match="more than one spec is named s01"):
+        run_bench(("s01", "models/structures/s01.yaml"), (0,), (), tmp_path / "bench")

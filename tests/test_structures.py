@@ -9,7 +9,7 @@ from shapely.geometry import Point
 from shapely.ops import unary_union
 
 from conftest import first_hit_z, read_obj
-from drake_crack.structures.build import (build_structure, check_watertight, crack_regions,
+from drake_crack.structures.build import (build_structure, check_watertight, gap_regions,
                                                  render_texture, TEXTURE_PX_PER_M, BAND_PX,
                                                  build_mesh, TriMesh)
 from drake_crack.structures.spec import (DEFAULT_NAMES, StructureSpecError, parse_spec,
@@ -46,7 +46,7 @@ def test_default_obj_is_watertight_with_normals_and_texture_coordinates(built_de
     text = files.obj.read_text()
     assert "\nvn " in text and "\nvt " in text and "mtllib" in text
     # The enclosed volume is the part less the cut gaps.
-    expected = np.prod(spec.size_m) - sum(r.area * d for r, d in crack_regions(spec))
+    expected = np.prod(spec.size_m) - sum(r.area * d for r, d, _ in gap_regions(spec))
     assert mesh.volume_m3() == pytest.approx(expected, rel=1e-6)
 
 
@@ -148,7 +148,7 @@ def test_random_structures_cover_branched_curved_and_straight_cracks():
     kinds = set()
     for seed in range(1000, 1040):
         spec = random_spec(seed)
-        regions = crack_regions(spec)
+        regions = gap_regions(spec)
         if len(regions) < len(spec.cracks):
             kinds.add("branched")
         for crack in spec.cracks:

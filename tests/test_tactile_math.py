@@ -260,6 +260,39 @@ def test_the_felt_part_edge_clips_what_the_network_marks_past_it_and_spares_crac
     assert felt(image, mask, _outline_along_row(X_WC, 240 + 91, 0.002)) is None
 
 
+def test_a_near_vertical_part_edge_is_one_rim():
+    """Hough gives a near-vertical line as θ ≈ 0° and as θ ≈ 180° with ρ negated; both are the
+    same rim, found whichever way it comes, at its place."""
+    import cv2
+
+    from drake_crack.tactile.reconstruction import felt_part_edge, pixels_to_webcam
+
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_WC = X_WE @ GELSIGHT.X_GC
+    P = RejectionParams()
+    h, w = GELSIGHT.image_height_px, GELSIGHT.image_width_px
+    for tilt_px in (0, 6, -6):                    # leaning either way across θ = 0
+        image = np.full((h, w, 3), 128, np.uint8)
+        cv2.line(image, (500 - tilt_px, 0), (500 + tilt_px, h - 1), (200, 90, 200), 10)
+        a, b = pixels_to_webcam(np.array([[0.0, 500.0 - tilt_px], [h - 1.0, 500.0 + tilt_px]]))
+        side = (b - a) / np.linalg.norm(b - a)
+        left = pixels_to_webcam(np.array([[0.0, 400.0]]))[0] - a
+        left -= side * (left @ side)
+        left /= np.linalg.norm(left)
+        a = a - 0.002 * left
+        corners = np.array([X_WC.multiply(c) for c in (a - 0.1 * side, a + 0.1 * side,
+                                                       a + 0.1 * side + 0.2 * left,
+                                                       a - 0.1 * side + 0.2 * left)])
+        edge = felt_part_edge(image, np.zeros((h, w), bool), X_WC, corners, P.edge_line_band_m,
+                              P.edge_parallel_deg, P.edge_line_deviation,
+                              P.edge_line_votes_fraction, P.edge_line_span, 23.0)
+        assert edge is not None
+        c, s, rho = edge
+        # On the part's side (the left of the rim) the sign is positive; the rim at col ≈ 500.
+        assert c * 100 + s * 240 - rho > 0
+        assert abs((rho - s * 240) / c - 500) <= 8
+
+
 def test_a_touch_that_felt_only_the_part_edge_counts_as_empty_in_the_system():
     """A painted fake ending at the part's edge: two touches feel nothing, the third (pad over
     the edge) shows the edge as a band. With the plan's part outline the edge is rejected by the

@@ -114,6 +114,11 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
     started = time.perf_counter()
     structures = expand_structures(structures)
     specs = {entry: resolve_spec(entry) for entry in structures}
+    names = [specs[e].name for e in structures]
+    twice = sorted({n for n in names if names.count(n) > 1})
+    if twice:
+        # Runs are kept by name: the second would silently reuse the first's.
+        raise InputError(f"--structures: more than one spec is named {', '.join(twice)}")
     for entry in structures:
         name = specs[entry].name
         for seed in seeds:

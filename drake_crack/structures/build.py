@@ -18,8 +18,8 @@ instead (``GAP_SHADE``: the base colour darkened). This is a baked approximation
 stated here because it decides how visible a real crack is.
 
 Texture atlas (OBJ v = 0 at the image's bottom row): the top face fills the image above a band of
-``BAND_PX`` rows (for a photo structure, the photo stretched over it); the band's left half is the gap interior colour, its right half the part's side
-colour. Top-face pixel (row r, column c) is the point ``x = -sx/2 + (c + 0.5)/ppm``,
+``BAND_PX`` rows (for a photo structure, the photo stretched over it); the band's left half is
+the gap interior colour, its right half the part's side colour. Top-face pixel (row r, column c) is the point ``x = -sx/2 + (c + 0.5)/ppm``,
 ``y = sy/2 - (r + 0.5)/ppm`` with ``ppm = TEXTURE_PX_PER_M``.
 """
 
@@ -124,12 +124,6 @@ def gap_regions(spec: StructureSpec) -> list[tuple[Polygon, float, bool]]:
         result.append((region, float(min(depths.max(), spec.thickness_m)),
                        bool(depths.min() >= spec.thickness_m)))
     return result
-
-
-def crack_regions(spec: StructureSpec) -> list[tuple[Polygon, float]]:
-    """Connected gap regions of the real cracks with their deepest cut (clamped to the
-    thickness)."""
-    return [(region, depth) for region, depth, _ in gap_regions(spec)]
 
 
 class _MeshBuilder:
@@ -460,9 +454,12 @@ def ground_truth(spec: StructureSpec) -> dict:
     cracks = []
     for i, crack in enumerate(spec.cracks):
         record = _mark_record("real", i, crack)
-        record.update(depth_m=min(crack.depth_m, t),
-                      depths_m=np.minimum(crack.depths_m, t).round(7).tolist(),
-                      through=bool(through.intersects(crack.outline())))
+        cut = bool(through.intersects(crack.outline()))
+        # Not cut through, the deepest floor keeps its skin (see the module docstring).
+        deepest = t if cut else t - FLOOR_SKIN_M
+        record.update(depth_m=min(crack.depth_m, deepest),
+                      depths_m=np.minimum(crack.depths_m, deepest).round(7).tolist(),
+                      through=cut)
         cracks.append(record)
     if spec.photo is not None:
         for record in _photo_records("real", len(cracks), spec.photo.layer, "photo"):

@@ -15,8 +15,8 @@ Simplified: the gap follows the mask's pixel outline with its staircase smoothed
 ``OUTLINE_SMOOTHING_ROUNDS`` rounds of corner cutting (Chaikin: each edge keeps its middle half),
 since a real crack's wall is not stepped at the label's pixel pitch (the GelSight, at 22 µm a
 pixel, would show the steps); a step corner moves by at most a quarter pixel, so every pixel
-keeps its centre on its own side. The centrelines are the mask's Zhang–Suen skeleton at the photo's resolution, so ground truth is
-as fine as the label (0.3 mm a pixel for CrackForest at the paper's part size), not finer.
+keeps its centre on its own side. The centrelines are the mask's Zhang–Suen skeleton at the
+photo's resolution, so ground truth is as fine as the label (0.3 mm a pixel for CrackForest at the paper's part size), not finer.
 """
 
 from __future__ import annotations
@@ -43,8 +43,6 @@ OUTLINE_SIMPLIFY_PX = 0.05
 SPUR_WIDTHS = 1.5
 # Rounds of corner cutting that smooth the pixel staircase (see the module docstring).
 OUTLINE_SMOOTHING_ROUNDS = 2
-# Passes of the corner-joining filter; each pass can expose at most a handful of new corners.
-CORNER_JOIN_PASSES = 3
 
 
 class PhotoError(InputError):
@@ -77,7 +75,8 @@ def read_mask(path: Path, where: str, shape: tuple[int, int], image_where: str) 
     the photo's ``shape`` (rows, columns)."""
     mask = _read(path, where, cv2.IMREAD_UNCHANGED)
     if mask.ndim == 3:
-        mask = mask.max(axis=2)
+        # The colour channels only: an alpha channel is opacity, not label.
+        mask = mask[..., :3].max(axis=2)
     if mask.shape != tuple(shape):
         _fail(where, f"is {mask.shape[1]}×{mask.shape[0]} px, but {image_where} is "
                      f"{shape[1]}×{shape[0]} px")
@@ -89,7 +88,8 @@ def join_corners(mask: np.ndarray) -> np.ndarray:
     """Pixels that touch only diagonally are joined through the pixel beside them (see the
     module docstring)."""
     m = np.asarray(mask, bool).copy()
-    for _ in range(CORNER_JOIN_PASSES):
+    # Pixels are only ever added, so this ends.
+    while True:
         a, b, c, d = m[:-1, :-1], m[:-1, 1:], m[1:, :-1], m[1:, 1:]
         falling = a & d & ~b & ~c
         rising = b & c & ~a & ~d
@@ -230,8 +230,8 @@ class PhotoLayer:
         """Ground truth of the mask's cracks, one record per minimal edge of its skeleton:
         ``centreline_m`` (pixel centres in S), ``widths_m`` (twice the distance to the nearest
         background pixel centre less one pixel, the label's width there), ``length_m`` and
-        ``outline_m`` (the crack pixels nearest to that edge, so the edges' outlines tile the
-        regions)."""
+        ``outline`` (polygons in S of the crack pixels nearest to that edge, so the edges'
+        outlines tile the regions)."""
         mask = self.mask
         graph = skeleton_graph(thin(mask))
         inside = ndimage.distance_transform_edt(mask)
@@ -241,7 +241,7 @@ class PhotoLayer:
             return np.maximum(2.0 * inside[pixels[:, 0], pixels[:, 1]] - 1.0, 1.0)
 
         keep = []
-        for i, (pixels, (a, b)) in enumerate(zip(graph.edges, graph.edge_nodes)):
+        for pixels, (a, b) in zip(graph.edges, graph.edge_nodes):
             kinds = {graph.node_kind[a], graph.node_kind[b]}
             length_px = float(np.linalg.norm(np.diff(pixels, axis=0), axis=1).sum())
             if (a != b and kinds == {KEY_END, KEY_BRANCH}

@@ -25,7 +25,11 @@ from drake_crack.structures.photo import (PhotoError, drop_specks, join_corners,
                                           read_image, read_mask)
 from drake_crack.structures.spec import (EDGE_MARGIN_M, PHOTO_FAKE_CLEARANCE_M,
                                          PHOTO_MIN_AREA_M2, RandomSpecRanges, StructureSpec,
-                                         load_spec)
+                                         StructureSpecError, load_spec, parse_spec)
+
+
+# The fake is placed this many times the required clearance from the real cracks.
+PLACEMENT_SLACK = 1.5
 
 
 @dataclass(frozen=True)
@@ -78,7 +82,8 @@ def _place_fake(painted_px: shapely.Geometry, window_px: tuple[int, int], m_per_
     centred = shapely.affinity.affine_transform(
         painted_px, [m_per_px, 0.0, 0.0, -m_per_px, -w_m / 2, h_m / 2])
     inner = shapely.box(-sx / 2, -sy / 2, sx / 2, sy / 2).buffer(-EDGE_MARGIN_M)
-    keep_out = real.buffer(PHOTO_FAKE_CLEARANCE_M * 1.5)
+    # Placed with room to spare: the spec rounds ``at`` and ``size``, and is checked again.
+    keep_out = real.buffer(PHOTO_FAKE_CLEARANCE_M * PLACEMENT_SLACK)
     for _ in range(params.placements_tried):
         at = (rng.uniform(-sx / 2 + w_m / 2, sx / 2 - w_m / 2) if sx > w_m else 0.0,
               rng.uniform(-sy / 2 + h_m / 2, sy / 2 - h_m / 2) if sy > h_m else 0.0)
@@ -97,6 +102,12 @@ def write_photo_specs(pairs: list[tuple[str, Path, Path]], out_dir: Path, n: int
     field named."""
     out_dir.mkdir(parents=True, exist_ok=True)
     chosen = pairs if n is None else pairs[:n]
+    names = {}
+    for stem, _, _ in chosen:
+        other = names.setdefault(spec_name(stem), stem)
+        if other != stem:
+            raise PhotoError(f"--images: photos {other!r} and {stem!r} both make the spec name "
+                             f"{spec_name(stem)!r}")
     for i, (stem, image_path, mask_path) in enumerate(chosen):
         rng = np.random.default_rng([seed, i])
         try:
@@ -110,7 +121,7 @@ def write_photo_specs(pairs: list[tuple[str, Path, Path]], out_dir: Path, n: int
                           "mask": os.path.relpath(mask_path, out_dir),
                           "depth": params.depth_m},
                 "texture_seed": i}
-        base = _load(out_dir, data)
+        base = _load(out_dir, data, stem)
         fake_from, message = None, "no fake"
         if (i + 1) % params.fake_every == 0 and len(pairs) > 1:
             others = [p for p in pairs if p[0] != stem]
@@ -126,13 +137,13 @@ def write_photo_specs(pairs: list[tuple[str, Path, Path]], out_dir: Path, n: int
         yield WrittenSpec(path=path, spec=load_spec(path), fake_from=fake_from, message=message)
 
 
-def _load(out_dir: Path, data: dict) -> StructureSpec:
-    probe = out_dir / f".{data['name']}.probe.yaml"
-    probe.write_text(yaml.safe_dump(data, sort_keys=False))
+def _load(out_dir: Path, data: dict, stem: str) -> StructureSpec:
+    """The spec ``data`` would be, read as if it were written in ``out_dir`` (paths relative to
+    it); its errors name the photo."""
     try:
-        return load_spec(probe)
-    finally:
-        probe.unlink()
+        return parse_spec(data, base_dir=out_dir)
+    except StructureSpecError as e:
+        raise StructureSpecError(f"photo {stem}: {e}") from None
 
 
 def _add_fake(data: dict, base: StructureSpec, image_path: Path, mask_path: Path,
@@ -144,7 +155,8 @@ def _add_fake(data: dict, base: StructureSpec, image_path: Path, mask_path: Path
     mask = read_mask(mask_path, "fake mask", image.shape[:2], "fake photo")
     window = _fake_window(mask, params, rng)
     if window is None:
-        return False, f"no fake: photo {image_path.stem} has no crack pixels"
+        return False, (f"no fake: none of the {params.fake_windows_tried} windows of photo "
+                       f"{image_path.stem} tried holds crack pixels")
     c0, r0, c1, r1 = window
     cleaned, _ = drop_specks(join_corners(mask[r0:r1, c0:c1]), PHOTO_MIN_AREA_M2 / m_per_px**2)
     painted = shapely.union_all(pixel_polygons(cleaned))

@@ -299,7 +299,7 @@ def _mark_geometry(data: Any, where: str, own_key: str, part: Polygon
 
 
 def _path(value: Any, where: str, base_dir: Path) -> Path:
-    if not isinstance(value, str) or not value:
+    if not isinstance(value, str) or not value or "\0" in value:
         _fail(where, f"must be a file path, got {value!r}")
     return (base_dir / value).resolve()
 
@@ -335,6 +335,9 @@ def _photo_layer(data: dict, where: str, base_dir: Path, center_m, size_m, size_
         _fail(size_where, f"{size_m[0]:g} × {size_m[1]:g} m has the aspect {size_aspect:.3f}, but "
                           f"{where}.image is {cols}×{rows} px ({photo_aspect:.3f}); the photo "
                           "would be stretched")
+    if mask.all():
+        _fail(f"{where}.mask", f"{mask_path} is crack everywhere (crack = above half of full "
+                               "scale; is it inverted?)")
     if not mask.any():
         window = f" in {where}.crop" if "crop" in data else ""
         _fail(f"{where}.mask", f"{mask_path} has no crack pixels{window} (crack = above half of "

@@ -48,6 +48,11 @@ SAME_RIM_PX = 40.0
 # A rim is where the tactile image departs from its blur at this scale (px, σ): wider than a
 # wall's shading, so the rim stands out of it, narrow enough not to spread it.
 RIM_BLUR_PX = 8.0
+# The Hough accumulator's steps for rims.
+HOUGH_RHO_PX = 2
+HOUGH_THETA_DEG = 1.0
+# A rim the crack mask runs along for this share of its length is a crack's wall.
+WALL_ALONG_SHARE = 0.5
 
 
 @dataclass
@@ -126,22 +131,33 @@ def _line_pixels(rho: float, theta: float, shape: tuple[int, int]) -> np.ndarray
     return np.column_stack([rows[inside], cols[inside]])
 
 
+def _as_line(rho: float, theta: float, rho_ref: float, theta_ref: float,
+             max_offset_px: float = SAME_RIM_PX) -> tuple[float, float] | None:
+    """The Hough line (ρ, θ) written like the reference line — (ρ, θ) and (−ρ, θ ± π) are one
+    line — if it lies within ``SAME_RIM_DEG`` and ``max_offset_px`` of it; else None."""
+    for r, t in ((rho, theta), (-rho, theta - np.pi), (-rho, theta + np.pi)):
+        if abs(t - theta_ref) < np.radians(SAME_RIM_DEG) and abs(r - rho_ref) < max_offset_px:
+            return r, t
+    return None
+
+
 def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransform,
                    part_outline_W: np.ndarray, band_m: float, parallel_deg: float,
                    min_deviation: float, min_votes_fraction: float, min_span: float,
-                   wrap_px: float, geometry: GelSightGeometry = GELSIGHT) -> tuple[float, float, float] | None:
+                   wrap_px: float, geometry: GelSightGeometry = GELSIGHT
+                   ) -> tuple[float, float, float] | None:
     """The part's edge as the touch felt it, or None. Returned as ``(cos θ, sin θ, ρ)`` with
     col·cos θ + row·sin θ − ρ > 0 on the part's side (pixels).
 
     Candidates are the straight rims of the tactile image (where it departs from its own blur,
     ``RIM_BLUR_PX``, by more than ``min_deviation``, 8-bit levels summed over the channels;
     a rim's Hough lines averaged into one) running across at least ``min_votes_fraction`` of
-    the view's short side, lying (median) within ``band_m``
-    of the outline the camera saw and within ``parallel_deg`` of its nearest side. A crack's wall
-    is such a rim too; the edge's runs across the whole view (rim on at least ``min_span`` of
-    the line's length in view), a wall's only as far as the crack runs straight, and the crack
-    mask runs along a wall (within ``wrap_px``) over half its length or more. Of what is left,
-    the rim farthest out is the edge: past the part's edge there is nothing to feel. The camera's
+    the view's short side, lying (median) within ``band_m`` of the outline the camera saw and
+    within ``parallel_deg`` of its nearest side. A crack's wall is such a rim too; the edge's
+    runs across the whole view (rim on at least ``min_span`` of the line's length in view), a
+    wall's only as far as the crack runs straight, and the crack mask runs along a wall (within
+    ``wrap_px``) over ``WALL_ALONG_SHARE`` of its length or more. Of what is left, the rim
+    farthest out is the edge: past the part's edge there is nothing to feel. The camera's
     outline is off by the hand-eye error and its own fit (2–4 mm measured at a part's far
     side); the felt rim is where the edge is, to a few gel pixels."""
     if image is None or len(part_outline_W) < 3:
@@ -150,7 +166,8 @@ def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransf
     picture = np.asarray(image, np.float32)
     rims = (np.abs(picture - cv2.GaussianBlur(picture, (0, 0), RIM_BLUR_PX)).sum(axis=2)
             > min_deviation).astype(np.uint8)
-    lines = cv2.HoughLines(rims, 2, np.pi / 180, int(min_votes_fraction * min(shape)))
+    lines = cv2.HoughLines(rims, HOUGH_RHO_PX, np.radians(HOUGH_THETA_DEG),
+                           int(min_votes_fraction * min(shape)))
     if lines is None:
         return None
     K = webcam_K(geometry)
@@ -162,9 +179,9 @@ def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransf
     clusters: list[list[tuple[float, float]]] = []     # each rim's Hough lines, strongest first
     for rho, theta in lines[:, 0]:
         for cluster in clusters:
-            r, t = cluster[0]
-            if abs(theta - t) < np.radians(SAME_RIM_DEG) and abs(rho - r) < SAME_RIM_PX:
-                cluster.append((float(rho), float(theta)))
+            same = _as_line(float(rho), float(theta), *cluster[0])
+            if same is not None:
+                cluster.append(same)
                 break
         else:
             clusters.append([(float(rho), float(theta))])
@@ -185,11 +202,12 @@ def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransf
     best, best_out = None, -np.inf
     for rho, theta in rims_found:
         # Rims of other sides of the part (a corner in view) are not this side's.
-        if abs(theta - rims_found[0][1]) >= np.radians(SAME_RIM_DEG):
+        if _as_line(rho, theta, *rims_found[0], max_offset_px=np.inf) is None:
             continue
         c, s = np.cos(theta), np.sin(theta)
         rows, cols = np.round(_line_pixels(rho, theta, shape)).astype(int).T
-        if rims[rows, cols].mean() < min_span or near_crack[rows, cols].mean() >= 0.5:
+        if (rims[rows, cols].mean() < min_span
+                or near_crack[rows, cols].mean() >= WALL_ALONG_SHARE):
             continue
         sign = 1.0 if centre_px[0] * c + centre_px[1] * s - rho >= 0 else -1.0
         # How far out this rim lies: its distance from the part's centre (pixels).
