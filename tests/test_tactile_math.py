@@ -221,7 +221,7 @@ def test_the_felt_part_edge_clips_what_the_network_marks_past_it_and_spares_crac
     X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
     X_WC = X_WE @ GELSIGHT.X_GC
     P = RejectionParams()
-    wrap_px = P.edge_wrap_m / (GELSIGHT.view_width_m / GELSIGHT.image_width_px)
+    wrap_px = P.edge_wrap_m / GELSIGHT.pixel_m
 
     def felt(image, mask, outline):
         return felt_part_edge(image, mask, X_WC, outline, P.edge_line_band_m,

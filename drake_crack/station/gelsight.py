@@ -85,6 +85,11 @@ class GelSightGeometry:
                 self.view_height_m + 2 * self.pad_margin_m)
 
     @property
+    def pixel_m(self) -> float:
+        """The size of a webcam pixel on the undeformed gel plane (m)."""
+        return self.view_width_m / self.image_width_px
+
+    @property
     def focal_length_px(self) -> float:
         """f/d_x = f/d_y: the view width seen at distance Z_c fills the image width."""
         return self.image_width_px * self.Z_c_m / self.view_width_m

@@ -338,7 +338,7 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
     distance = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
     skeleton = skeletonize(mask)
     rows, cols = np.nonzero(skeleton)
-    pixel_m = geometry.view_width_m / geometry.image_width_px * (1 - depth / geometry.Z_c_m)
+    pixel_m = geometry.pixel_m * (1 - depth / geometry.Z_c_m)
     width = 2.0 * distance[rows, cols] * pixel_m
     # Every other crack pixel each way is plenty to paint camera pixels 16× larger.
     region = np.argwhere(mask[::2, ::2]).astype(float) * 2

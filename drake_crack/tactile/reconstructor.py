@@ -86,7 +86,7 @@ def _off_the_outline(record, result: TactileResult, plan: ContactPlan, X_EC: Rig
                          part_outline_W=plan.part_outline_W, edge_band_m=params.edge_band_m,
                          edge_parallel_deg=params.edge_parallel_deg)
     if mask.any():
-        wrap_px = params.edge_wrap_m / (GELSIGHT.view_width_m / GELSIGHT.image_width_px)
+        wrap_px = params.edge_wrap_m / GELSIGHT.pixel_m
         edge = felt_part_edge(record.image, mask, X_WE @ X_EC, plan.part_outline_W,
                               params.edge_line_band_m, params.edge_parallel_deg,
                               params.edge_line_deviation, params.edge_line_votes_fraction,
