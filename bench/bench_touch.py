@@ -62,7 +62,7 @@ def main() -> None:
     plan = plan_contacts(mask, capture.depth_m, info.camera_K, info.X_WC_believed,
                          scenario.planner)
     result = {"structure": args.structure, "machine": platform.machine(),
-              "noise": {"camera": asdict(scenario.camera.noise),
+              "noise": {"camera": scenario.camera.noise_summary(),
                         "hand_eye_error": asdict(scenario.camera.hand_eye_error),
                         "gelsight_mount_error": asdict(scenario.gelsight.mount_error),
                         "wrench": asdict(scenario.arm.wrench_model),

@@ -25,12 +25,9 @@ camera:
   focal_y_px: 920.0
   center_x_px: 639.5
   center_y_px: 359.5
-  noise:
-    depth_sigma_per_m2: 0.004      # D435i: ~1 mm RMS at 0.5 m, growing with z^2
-    depth_unit_m: 0.001            # D435i default depth unit
-    edge_dropout: 0.6
-    random_dropout: 0.002
-    color_sigma: 2.0
+  color_sigma: 2.0                 # colour noise, 8-bit levels
+  depth_model: !Stereo {}          # D435 active IR stereo (drake_crack/station/stereo_depth.py);
+                                   # !Gaussian {} is a perfect depth render plus noise
   hand_eye_error:
     translation_m: 0.001
     rotation_deg: 0.3

@@ -4,8 +4,8 @@
 The arm driver is chosen by a YAML tag (``arm: !SimUr5 {...}`` or ``arm: !RtdeUr5 {...}``), in the
 manner of RussTedrake/manipulation's ``station.py``. Unknown keys and wrong types are errors that
 name the key. Noise defaults are taken from the real hardware (docs/facts.md) so simulation is not
-flattering: RealSense D435i depth RMS ≈ 1 mm at 0.5 m growing with the square of the distance,
-quantised to its 1 mm depth unit, holes at depth edges; hand-eye error ~1 mm / 0.3°;
+flattering: RealSense D435 depth by active IR stereo (50 mm baseline, semi-global matching, 1 mm
+depth unit; ``camera.depth_model``); hand-eye error ~1 mm / 0.3°;
 wrist force σ 0.5 N (e-Series flange F/T) — see each field.
 
 No ``from __future__ import annotations`` here: ``yaml_load_typed`` reads the field types at run
@@ -68,14 +68,15 @@ class LightConfig:
 
 
 @dataclass
-class RgbdNoiseConfig:
-    """RealSense D435i-like image noise.
+class Gaussian:
+    """Depth as a perfect render plus noise (``camera.depth_model: !Gaussian``; the model before
+    active stereo, kept for comparison and for quick studies).
 
-    Depth: σ(z) = ``depth_sigma_per_m2`` · z² (1 mm at 0.5 m with the default), spatially
-    correlated over ``depth_noise_correlation_px``, then quantised to ``depth_unit_m`` (the D435i's
-    default 1 mm). Pixels next to a depth jump larger than ``edge_jump_m`` are lost with probability
-    ``edge_dropout`` (stereo holes at edges), any pixel with ``random_dropout``. Missing depth is
-    NaN. Colour: Gaussian σ ``color_sigma`` in 8-bit levels."""
+    σ(z) = ``depth_sigma_per_m2`` · z² (1 mm at 0.5 m with the default), spatially correlated over
+    ``depth_noise_correlation_px``, then quantised to ``depth_unit_m`` (the D435i's default 1 mm).
+    Pixels next to a depth jump larger than ``edge_jump_m`` are lost with probability
+    ``edge_dropout`` (stereo holes at edges), any pixel with ``random_dropout``. It sees the floor
+    of every gap, which no stereo camera does."""
 
     depth_sigma_per_m2: float = 0.004
     depth_noise_correlation_px: float = 1.5
@@ -83,7 +84,58 @@ class RgbdNoiseConfig:
     edge_jump_m: float = 0.004
     edge_dropout: float = 0.6
     random_dropout: float = 0.002
-    color_sigma: float = 2.0
+
+
+@dataclass
+class Stereo:
+    """Depth by active IR stereo as a RealSense D435 computes it (``camera.depth_model:
+    !Stereo``, the default); ``drake_crack.station.stereo_depth`` says what is modelled.
+
+    Two IR imagers ``baseline_m`` apart (the D435's 50 mm), the left one at the colour camera's
+    pose, the right one to its right (+x of the camera frame), both ``ir_width`` × ``ir_height``
+    with focal length ``ir_focal_px`` (the D435's depth field of view, ≈ 87° wide at 1280×720).
+    The projector, midway between them, throws a fixed dot pattern (seed ``pattern_seed``;
+    ``dot_density`` dots per IR pixel, Gaussian dots of σ ``dot_sigma_px``) of brightness
+    ``projector_level`` over ``ambient_level`` (both × the surface's reflectance, 0–255 levels);
+    the imagers blur by ``optics_blur_px`` and add ``ir_noise_sigma`` levels of noise. Matching is
+    OpenCV's semi-global block matching over disparities ``min_disparity`` … ``+
+    num_disparities`` with a ``block_size`` window, penalties ``p1_per_px`` / ``p2_per_px`` × the
+    window's area, ``uniqueness_ratio`` (%), a left–right check of ``disp12_max_diff`` px and the
+    speckle filter (``speckle_window_px``, ``speckle_range``); its disparity is refined to subpixel
+    by ``refine_iterations`` rounds of gradient matching over the same window. Depth is quantised
+    to ``depth_unit_m`` (the D435's default 1 mm)."""
+
+    baseline_m: float = 0.050
+    ir_width: int = 1280
+    ir_height: int = 720
+    ir_focal_px: float = 674.0
+    pattern_seed: int = 435
+    dot_density: float = 0.08
+    dot_sigma_px: float = 1.0
+    projector_level: float = 150.0
+    ambient_level: float = 60.0
+    optics_blur_px: float = 0.6
+    ir_noise_sigma: float = 2.0
+    min_disparity: int = 0
+    num_disparities: int = 128
+    block_size: int = 7
+    p1_per_px: float = 8.0
+    p2_per_px: float = 32.0
+    uniqueness_ratio: int = 10
+    disp12_max_diff: int = 1
+    speckle_window_px: int = 100
+    speckle_range: int = 2
+    refine_iterations: int = 3
+    depth_unit_m: float = 0.001
+
+    def ir_K(self) -> np.ndarray:
+        """The IR imagers' intrinsics (OpenCV convention, principal point at the image centre)."""
+        return np.array([[self.ir_focal_px, 0.0, (self.ir_width - 1) / 2],
+                         [0.0, self.ir_focal_px, (self.ir_height - 1) / 2],
+                         [0.0, 0.0, 1.0]])
+
+
+DepthModel = Union[Stereo, Gaussian]
 
 
 @dataclass
@@ -103,7 +155,9 @@ class CameraConfig:
     Its pose looks from ``position_m`` at ``look_at_m`` (world, metres) with ``image_up_W`` the
     world direction that appears towards the top of the image. Intrinsics in pixels; the default
     gives the D435i colour field of view (≈ 69° × 42°). With ``cast_shadows`` the directional and
-    spot lights cast shadows (of the arm, of ``occluders``) in the colour image."""
+    spot lights cast shadows (of the arm, of ``occluders``) in the colour image. The colour image
+    carries Gaussian noise of σ ``color_sigma`` 8-bit levels; depth comes from ``depth_model``
+    (``!Stereo`` or ``!Gaussian``), aligned to the colour image."""
 
     position_m: list[float] = _list(0.50, 0.0, 0.33)
     look_at_m: list[float] = _list(0.45, 0.0, 0.01)
@@ -119,7 +173,8 @@ class CameraConfig:
     depth_min_m: float = 0.28
     depth_max_m: float = 3.0
     cast_shadows: bool = False
-    noise: RgbdNoiseConfig = field(default_factory=RgbdNoiseConfig)
+    color_sigma: float = 2.0
+    depth_model: DepthModel = field(default_factory=Stereo)
     hand_eye_error: PoseErrorConfig = field(default_factory=PoseErrorConfig)
     lights: list[LightConfig] = field(default_factory=lambda: [
         LightConfig(),
@@ -139,6 +194,12 @@ class CameraConfig:
             raise ValueError(f"camera.image_up_W: {self.image_up_W} is parallel to the view axis")
         y /= np.linalg.norm(y)
         return RigidTransform(RotationMatrix(np.column_stack([np.cross(y, z), y, z])), p)
+
+    def noise_summary(self) -> dict:
+        """The camera's error models, for a run's records: the depth model's tag and settings."""
+        model = self.depth_model
+        return {"color_sigma": self.color_sigma,
+                "depth_model": {"tag": type(model).__name__, **dataclasses.asdict(model)}}
 
     def K(self) -> np.ndarray:
         return np.array([[self.focal_x_px, 0.0, self.center_x_px],
@@ -544,14 +605,54 @@ def _check_detector(d: "ContactDetectorConfig") -> None:
                             f"{d.gel_contact_fraction}")
 
 
-def _check_noise(cam: "CameraConfig") -> None:
-    n = cam.noise
-    for name in ("depth_sigma_per_m2", "depth_noise_correlation_px", "edge_jump_m",
-                 "color_sigma"):
-        _at_least(getattr(n, name), f"camera.noise.{name}", 0.0, strict=False)
-    _at_least(n.depth_unit_m, "camera.noise.depth_unit_m", 0.0)
+def _check_gaussian(n: "Gaussian") -> None:
+    where = "camera.depth_model"
+    for name in ("depth_sigma_per_m2", "depth_noise_correlation_px", "edge_jump_m"):
+        _at_least(getattr(n, name), f"{where}.{name}", 0.0, strict=False)
+    _at_least(n.depth_unit_m, f"{where}.depth_unit_m", 0.0)
     for name in ("edge_dropout", "random_dropout"):
-        _within(getattr(n, name), f"camera.noise.{name}", 0.0, 1.0)
+        _within(getattr(n, name), f"{where}.{name}", 0.0, 1.0)
+
+
+def _check_stereo(st: "Stereo", cam: "CameraConfig") -> None:
+    where = "camera.depth_model"
+    for name in ("baseline_m", "ir_width", "ir_height", "ir_focal_px", "dot_density",
+                 "dot_sigma_px", "projector_level", "p1_per_px", "depth_unit_m"):
+        _at_least(getattr(st, name), f"{where}.{name}", 0.0)
+    for name in ("ambient_level", "optics_blur_px", "ir_noise_sigma", "min_disparity",
+                 "uniqueness_ratio", "disp12_max_diff", "speckle_window_px", "speckle_range",
+                 "refine_iterations", "pattern_seed"):
+        _at_least(getattr(st, name), f"{where}.{name}", 0.0, strict=False)
+    if not st.p2_per_px > st.p1_per_px:
+        raise ScenarioError(f"{where}.p2_per_px: must be above p1_per_px ({st.p1_per_px}), got "
+                            f"{st.p2_per_px}")
+    if st.dot_density > 1:
+        raise ScenarioError(f"{where}.dot_density: dots per IR pixel, must be <= 1, got "
+                            f"{st.dot_density}")
+    if st.num_disparities <= 0 or st.num_disparities % 16:
+        raise ScenarioError(f"{where}.num_disparities: must be a positive multiple of 16, got "
+                            f"{st.num_disparities}")
+    if st.block_size < 3 or st.block_size % 2 == 0:
+        raise ScenarioError(f"{where}.block_size: must be odd and >= 3, got {st.block_size}")
+    # The closest depth the disparity range reaches must not be farther than the camera's own
+    # minimum, or the structure could fall outside what the matcher searches.
+    far_m = st.ir_focal_px * st.baseline_m / max(st.min_disparity, 1e-9)
+    near_m = st.ir_focal_px * st.baseline_m / (st.min_disparity + st.num_disparities)
+    if not near_m <= cam.depth_min_m:
+        raise ScenarioError(f"{where}.num_disparities: min_disparity + num_disparities = "
+                            f"{st.min_disparity + st.num_disparities} px reaches only "
+                            f"{near_m:.3f} m, above camera.depth_min_m ({cam.depth_min_m})")
+    if st.min_disparity and far_m < cam.depth_min_m:
+        raise ScenarioError(f"{where}.min_disparity: {st.min_disparity} px means nothing beyond "
+                            f"{far_m:.3f} m is matched, below camera.depth_min_m")
+
+
+def _check_noise(cam: "CameraConfig") -> None:
+    _at_least(cam.color_sigma, "camera.color_sigma", 0.0, strict=False)
+    if isinstance(cam.depth_model, Gaussian):
+        _check_gaussian(cam.depth_model)
+    else:
+        _check_stereo(cam.depth_model, cam)
     for where, error in (("camera.hand_eye_error", cam.hand_eye_error),):
         _at_least(error.translation_m, f"{where}.translation_m", 0.0, strict=False)
         _at_least(error.rotation_deg, f"{where}.rotation_deg", 0.0, strict=False)

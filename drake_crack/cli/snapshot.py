@@ -94,7 +94,7 @@ def run_snapshot(scenario_path: str | None = None, structure: str | None = None,
     summary = {
         "structure": info.structure.name,
         "seed": scenario.random_seed,
-        "noise": {"camera": asdict(scenario.camera.noise),
+        "noise": {"camera": scenario.camera.noise_summary(),
                   "hand_eye_error": asdict(scenario.camera.hand_eye_error),
                   "wrench": asdict(scenario.arm.wrench_model)},
         "build_s": round(build_s, 3),

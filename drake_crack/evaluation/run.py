@@ -60,7 +60,7 @@ PASSIVE_EDGE_MARGIN_M = 0.001
 def _noise(scenario: Scenario) -> dict:
     """The error models of the run, for its metrics file. A real arm's wrench is measured, and
     its entry is what that controller's is expected to be off by."""
-    return {"camera": asdict(scenario.camera.noise),
+    return {"camera": scenario.camera.noise_summary(),
             "hand_eye_error": asdict(scenario.camera.hand_eye_error),
             "gelsight_mount_error": asdict(scenario.gelsight.mount_error),
             "wrench": asdict(scenario.arm.wrench_model),

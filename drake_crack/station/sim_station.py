@@ -4,8 +4,9 @@ lists them).
 
 The arm is a joint-space PD servo with gravity compensation (the controller's servoJ), its
 commands interpolated over one control period; the wrist wrench is the GelSight mount's reaction
-with the arm config's ``wrench_model`` errors; the camera renders the scene with RealSense-like
-noise; the GelSight's gel is probed by a depth camera inside the pad and rendered as its webcam
+with the arm config's ``wrench_model`` errors; the camera's colour image carries sensor noise and
+its depth comes from the scenario's depth model (``!Stereo``: a D435's two IR imagers rendered and
+matched, ``stereo_depth``; ``!Gaussian``: the rendered depth plus noise); the GelSight's gel is probed by a depth camera inside the pad and rendered as its webcam
 would see it (``drake_crack.station.gelsight``, ``gelsight_image``).
 """
 
@@ -28,12 +29,13 @@ from pydrake.systems.primitives import (ConstantValueSource, MatrixGain,
                                         StateInterpolatorWithDiscreteDerivative)
 from pydrake.systems.sensors import CameraInfo, RgbdSensor
 
-from drake_crack.scenario import CameraConfig, Scenario, SimUr5
+from drake_crack.scenario import CameraConfig, Gaussian, Scenario, SimUr5
 from drake_crack.station import gelsight, sdf_writer as sdf, ur5
 from drake_crack.station.gelsight_image import GelSightImage, TactileRenderer
 from drake_crack.station.info import station_info
 from drake_crack.station.renderers import GEL_PROBE_RENDERER, SCENE_RENDERER
-from drake_crack.station.rgbd_noise import RgbdNoise
+from drake_crack.station.rgbd_noise import ColorNoise, GaussianDepth
+from drake_crack.station.stereo_depth import StereoDepth
 from drake_crack.station.wrist_wrench import WristWrenchSensor
 from hw_ur5_rtde.streaming import ServoHold
 
@@ -88,11 +90,13 @@ def _light(config) -> LightParameter:
 RENDER_PIXEL_CENTRE_PX = 0.5
 
 
-def _camera_cores(camera: CameraConfig) -> tuple[ColorRenderCamera, DepthRenderCamera]:
-    info = CameraInfo(width=camera.width, height=camera.height, focal_x=camera.focal_x_px,
-                      focal_y=camera.focal_y_px,
-                      center_x=camera.center_x_px + RENDER_PIXEL_CENTRE_PX,
-                      center_y=camera.center_y_px + RENDER_PIXEL_CENTRE_PX)
+def _camera_cores(camera: CameraConfig, width: int, height: int,
+                  K: np.ndarray) -> tuple[ColorRenderCamera, DepthRenderCamera]:
+    """Render cameras of ``width`` × ``height`` pixels with intrinsics ``K`` (OpenCV's convention)
+    and the camera's clipping and depth range."""
+    info = CameraInfo(width=width, height=height, focal_x=K[0, 0], focal_y=K[1, 1],
+                      center_x=K[0, 2] + RENDER_PIXEL_CENTRE_PX,
+                      center_y=K[1, 2] + RENDER_PIXEL_CENTRE_PX)
     core = RenderCameraCore(SCENE_RENDERER, info,
                             ClippingRange(camera.clipping_near_m, camera.clipping_far_m),
                             RigidTransform())
@@ -108,6 +112,32 @@ def _gel_probe_camera() -> DepthRenderCamera:
     core = RenderCameraCore(GEL_PROBE_RENDERER, gelsight.gel_probe_camera_info(),
                             ClippingRange(near, far), RigidTransform())
     return DepthRenderCamera(core, DepthRange(near * 1.0001, far * 0.9999))
+
+
+def _add_depth_model(builder: DiagramBuilder, scene_graph, camera: CameraConfig,
+                     X_WC: RigidTransform, rgbd: RgbdSensor, seed: int):
+    """The camera's depth model; returns its colour-aligned depth output. ``!Stereo`` renders
+    its two IR imagers (the left one at the colour camera, the right one ``baseline_m`` along
+    the camera's +x) and matches them; ``!Gaussian`` adds noise to the colour camera's depth."""
+    model = camera.depth_model
+    if isinstance(model, Gaussian):
+        depth = builder.AddNamedSystem("camera.gaussian_depth", GaussianDepth(
+            camera.width, camera.height, model, seed))
+        builder.Connect(rgbd.depth_image_32F_output_port(), depth.get_input_port())
+        return depth.get_output_port()
+    stereo = builder.AddNamedSystem("camera.stereo_depth", StereoDepth(
+        model, camera.K(), (camera.width, camera.height), seed))
+    cores = _camera_cores(camera, model.ir_width, model.ir_height, model.ir_K())
+    for side, X_CI in (("left", RigidTransform()),
+                       ("right", RigidTransform([model.baseline_m, 0.0, 0.0]))):
+        imager = builder.AddNamedSystem(f"camera.ir_{side}", RgbdSensor(
+            scene_graph.world_frame_id(), X_WC @ X_CI, *cores))
+        builder.Connect(scene_graph.get_query_output_port(), imager.query_object_input_port())
+        builder.Connect(imager.color_image_output_port(),
+                        stereo.GetInputPort(f"{side}_color_image"))
+        builder.Connect(imager.depth_image_32F_output_port(),
+                        stereo.GetInputPort(f"{side}_depth_image"))
+    return stereo.get_output_port()
 
 
 def _configure_sim_arm(plant: MultibodyPlant, instance, arm: SimUr5) -> None:
@@ -188,16 +218,16 @@ def MakeSimStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagra
 
     # RGB-D camera, fixed in the world.
     camera = scenario.camera
-    color_camera, depth_camera = _camera_cores(camera)
     rgbd = builder.AddNamedSystem("camera.rgbd_sensor", RgbdSensor(
-        scene_graph.world_frame_id(), info.X_WC_true, color_camera, depth_camera))
+        scene_graph.world_frame_id(), info.X_WC_true,
+        *_camera_cores(camera, camera.width, camera.height, camera.K())))
     builder.Connect(scene_graph.get_query_output_port(), rgbd.query_object_input_port())
-    noise = builder.AddNamedSystem("camera.noise", RgbdNoise(
-        camera.width, camera.height, camera.noise, scenario.random_seed))
-    builder.Connect(rgbd.color_image_output_port(), noise.GetInputPort("color_image_true"))
-    builder.Connect(rgbd.depth_image_32F_output_port(), noise.GetInputPort("depth_image_true"))
-    builder.ExportOutput(noise.GetOutputPort("rgb_image"), "camera.rgb_image")
-    builder.ExportOutput(noise.GetOutputPort("depth_image"), "camera.depth_image")
+    color = builder.AddNamedSystem("camera.color_noise", ColorNoise(
+        camera.width, camera.height, camera.color_sigma, scenario.random_seed))
+    builder.Connect(rgbd.color_image_output_port(), color.get_input_port())
+    builder.ExportOutput(color.get_output_port(), "camera.rgb_image")
+    builder.ExportOutput(_add_depth_model(builder, scene_graph, camera, info.X_WC_true,
+                                          rgbd, scenario.random_seed), "camera.depth_image")
     believed = builder.AddNamedSystem("camera.calibration",
                                       ConstantValueSource(AbstractValue.Make(info.X_WC_believed)))
     builder.ExportOutput(believed.get_output_port(), "camera.X_WC_believed")
