@@ -2,7 +2,8 @@ import numpy as np
 import pytest
 
 from drake_crack.paths import DIAGRAMS_DIR
-from drake_crack.scenario import (RtdeUr5, Scenario, ScenarioError, SimUr5, load_scenario)
+from drake_crack.scenario import (Gaussian, RtdeUr5, Scenario, ScenarioError, SimUr5, Stereo,
+                                  load_scenario)
 
 
 def test_default_and_hardware_scenarios_load_with_their_driver_tags():
@@ -12,17 +13,36 @@ def test_default_and_hardware_scenarios_load_with_their_driver_tags():
     assert hw.arm.host in hw.arm.allowed_hosts
     assert sim.structure.spec == "s06"
     assert sim.plant_config.discrete_contact_approximation == "sap"
+    assert isinstance(sim.camera.depth_model, Stereo) and sim.camera.depth_model == Stereo()
+    gaussian = load_scenario(DIAGRAMS_DIR / "sim_gaussian_depth.yaml")
+    assert gaussian.camera.depth_model == Gaussian()
 
 
 def test_yaml_values_override_defaults():
-    scenario = load_scenario(data="random_seed: 7\ncamera:\n  noise:\n    color_sigma: 4.5\n")
-    assert scenario.random_seed == 7 and scenario.camera.noise.color_sigma == 4.5
+    scenario = load_scenario(data="random_seed: 7\ncamera:\n  color_sigma: 4.5\n")
+    assert scenario.random_seed == 7 and scenario.camera.color_sigma == 4.5
     assert scenario.camera.width == Scenario().camera.width
 
 
 @pytest.mark.parametrize("text, message", [
     ("random_sed: 3", "random_sed: unknown key"),
-    ("camera:\n  noise:\n    colr_sigma: 1", "camera.noise.colr_sigma: unknown key"),
+    ("camera:\n  colr_sigma: 1", "camera.colr_sigma: unknown key"),
+    ("camera:\n  depth_model: !Lidar {}",
+     "camera.depth_model: needs one of the tags !Stereo, !Gaussian, got !Lidar"),
+    ("camera:\n  depth_model: !Stereo {block_sise: 7}",
+     "camera.depth_model.block_sise: unknown key"),
+    ("camera:\n  depth_model: !Stereo {block_size: 8}",
+     "camera.depth_model.block_size: must be odd and >= 3, got 8"),
+    ("camera:\n  depth_model: !Stereo {num_disparities: 100}",
+     "camera.depth_model.num_disparities: must be a positive multiple of 16, got 100"),
+    ("camera:\n  depth_model: !Stereo {num_disparities: 64}",
+     "camera.depth_model.num_disparities: min_disparity + num_disparities = 64 px reaches only"),
+    ("camera:\n  depth_model: !Stereo {baseline_m: -0.05}",
+     "camera.depth_model.baseline_m: must be > 0, got -0.05"),
+    ("camera:\n  depth_model: !Stereo {p2_per_px: 4}",
+     "camera.depth_model.p2_per_px: must be above p1_per_px"),
+    ("camera:\n  depth_model: !Gaussian {depth_unit_m: 0}",
+     "camera.depth_model.depth_unit_m: must be > 0, got 0"),
     ("camera:\n  width: wide", "camera.width: must be int"),
     ("contact_detector:\n  threshold_N: [5]", "contact_detector.threshold_N: must be float"),
     ("camera:\n  lights:\n  - {intensity: bright}", "camera.lights[0].intensity: must be float"),

@@ -22,7 +22,7 @@ def test_snapshot_writes_images_replay_diagram_and_summary(tmp_path):
     summary = json.loads((out / "snapshot.json").read_text())
     assert summary["structure"] == "s02" and summary["seed"] == 5
     assert summary["joint_drift_rad"] < 1e-4
-    assert "depth_sigma_per_m2" in summary["noise"]["camera"]
+    assert summary["noise"]["camera"]["depth_model"]["tag"] == "Stereo"
     svg = out / "diagram.svg"
     assert svg.exists() and "plant" in svg.read_text()
     assert str(out.resolve()) in done.stdout

@@ -7,10 +7,10 @@ from shapely.geometry import LineString, Point
 
 from conftest import Q_ABOVE_TABLE, solve_pad_pose
 from drake_crack.geometry import CAMERA_STREAM, polygon_mask, pose_error, project_points
-from drake_crack.scenario import PoseErrorConfig, RgbdNoiseConfig, load_scenario
+from drake_crack.scenario import Gaussian, PoseErrorConfig, load_scenario
 from drake_crack.station import gelsight
 from drake_crack.station.info import station_info
-from drake_crack.station.rgbd_noise import RgbdNoise, noisy_depth
+from drake_crack.station.rgbd_noise import ColorNoise, GaussianDepth, noisy_depth
 from drake_crack.station.station import CONTRACT_PORTS, TRUTH_PORTS, MakeStation
 from drake_crack.structures.spec import DEFAULT_NAMES, resolve_spec
 
@@ -174,7 +174,7 @@ def test_pressing_flat_surface_is_contact_everywhere(station):
 
 
 def test_depth_noise_grows_with_distance_and_edges_lose_depth():
-    config = RgbdNoiseConfig()
+    config = Gaussian()
     rng = np.random.default_rng(0)
     flat_near = np.full((200, 200), 0.3, np.float32)
     flat_far = np.full((200, 200), 1.0, np.float32)
@@ -193,20 +193,25 @@ def test_depth_noise_grows_with_distance_and_edges_lose_depth():
     assert np.isnan(noisy_depth(far_out, config, rng)[:10]).all()
 
 
-def test_rgbd_noise_system_is_repeatable_at_a_time_and_changes_between_captures():
-    system = RgbdNoise(64, 48, RgbdNoiseConfig(), seed=3)
-    context = system.CreateDefaultContext()
+def test_camera_noise_systems_are_repeatable_at_a_time_and_change_between_captures():
+    color_noise = ColorNoise(64, 48, 2.0, seed=3)
+    depth_noise = GaussianDepth(64, 48, Gaussian(), seed=3)
     color = ImageRgba8U(64, 48)
     color.mutable_data[:] = 128
     depth = ImageDepth32F(64, 48)
     depth.mutable_data[:] = 0.4
-    system.GetInputPort("color_image_true").FixValue(context, color)
-    system.GetInputPort("depth_image_true").FixValue(context, depth)
-    first = system.GetOutputPort("rgb_image").Eval(context).data.copy()
-    assert np.array_equal(first, system.GetOutputPort("rgb_image").Eval(context).data)
-    assert 1.0 < first[..., :3].astype(float).std() < 3.0
-    context.SetTime(0.5)
-    assert not np.array_equal(first, system.GetOutputPort("rgb_image").Eval(context).data)
+    for system, port, image, out in ((color_noise, "color_image_true", color, "rgb_image"),
+                                     (depth_noise, "depth_image_true", depth, "depth_image")):
+        context = system.CreateDefaultContext()
+        system.GetInputPort(port).FixValue(context, image)
+        first = system.GetOutputPort(out).Eval(context).data.copy()
+        assert np.array_equal(first, system.GetOutputPort(out).Eval(context).data,
+                              equal_nan=True)
+        context.SetTime(0.5)
+        assert not np.array_equal(first, system.GetOutputPort(out).Eval(context).data,
+                                  equal_nan=True)
+        if out == "rgb_image":
+            assert 1.0 < first[..., :3].astype(float).std() < 3.0
 
 
 def test_gel_stiffness_calibration_matches_the_simulated_gel():

@@ -50,3 +50,17 @@ def test_dataset_is_deterministic_per_seed_and_resumable(tmp_path, monkeypatch):
 def test_dataset_refuses_seeds_of_the_default_structures(tmp_path):
     with pytest.raises(ValueError, match="first_seed"):
         make_vision_dataset(tmp_path, 1, first_seed=6)
+
+
+def test_dataset_makes_the_same_images_under_either_depth_model(tmp_path):
+    """The visual data set is colour only: the camera's depth model neither breaks it nor
+    changes its pixels."""
+    from drake_crack.paths import DIAGRAMS_DIR
+
+    stereo = make_vision_dataset(tmp_path / "stereo", 1)
+    gaussian = make_vision_dataset(tmp_path / "gaussian", 1,
+                                   scenario_path=str(DIAGRAMS_DIR / "sim_gaussian_depth.yaml"))
+    for name in ("images", "masks"):
+        a = cv2.imread(str(stereo / name / f"{FIRST_SEED}.png"), cv2.IMREAD_UNCHANGED)
+        b = cv2.imread(str(gaussian / name / f"{FIRST_SEED}.png"), cv2.IMREAD_UNCHANGED)
+        assert a is not None and np.array_equal(a, b)

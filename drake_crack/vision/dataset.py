@@ -138,7 +138,7 @@ def make_sample(out: Path, seed: int, base: Scenario) -> None:
     spec_path = out / "specs" / f"{seed}.yaml"
     spec_path.write_text(spec.to_yaml())
     scenario = randomized_scenario(base, seed, spec_path)
-    capture = capture_rgbd(scenario)
+    capture = capture_rgbd(scenario, with_depth=False)
     labels = camera_labels(capture.info, capture.rgb.shape[:2])
     cv2.imwrite(str(out / "images" / f"{seed}.png"), cv2.cvtColor(capture.rgb, cv2.COLOR_RGB2BGR))
     cv2.imwrite(str(out / "masks" / f"{seed}.png"), labels.real.astype(np.uint8) * 255)

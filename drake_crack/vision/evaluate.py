@@ -84,7 +84,7 @@ def evaluate_vision(weights: str | Path = DEFAULT_VISION_WEIGHTS, scenario_path:
     per_image = []
     jobs = [(name, view) for name in structures for view in range(len(EVAL_VIEWS))]
     for name, view in tqdm(jobs, desc="eval vision", unit="img"):
-        capture = capture_rgbd(view_scenario(base, name, view))
+        capture = capture_rgbd(view_scenario(base, name, view), with_depth=False)
         labels = camera_labels(capture.info, capture.rgb.shape[:2])
         pred = (predict_probability(model, capture.rgb, autocast, config.input_scale) >
                 config.threshold_for(rendered=True))
