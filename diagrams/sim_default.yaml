@@ -45,6 +45,8 @@ planner:
   spacing_fraction: 0.8            # paper: d = 4/5 of the GelSight view length
   spur_prune_mm: 2.0
   depth_inlier_mm: 2.0             # depth this far off a window's plane is another surface
+  join_gap_mm: 4.0                 # fragments whose ends are this close ...
+  join_angle_deg: 30.0             # ... and point at each other are one crack
 motion:
   max_velocity_rad_s: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
   max_acceleration_rad_s2: [2.0, 2.0, 2.0, 3.0, 3.0, 3.0]
@@ -60,3 +62,5 @@ contact_detector:
   force_cap_N: 25.0
   travel_limit_m: 0.015
   timeout_s: 15.0
+cracks:
+  exposure: humidity               # the tolerable width cracks.json compares with (ACI 224R-01)

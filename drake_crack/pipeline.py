@@ -6,7 +6,8 @@ GelSight → TactileCrackSegmenter → TactileReconstructor.
 
 One ``Simulator`` drives it all: the segmenter captures at initialisation, the planner plans that
 capture, the sequencer waits for the plan and touches, the tactile segmenter and the
-reconstructor follow the touch log.
+reconstructor follow the touch log. Given a Meshcat, ``InspectionView`` draws the plan and the
+verdicts in it as they come.
 """
 
 from __future__ import annotations
@@ -24,11 +25,17 @@ from drake_crack.planning.contacts import ContactPlan
 from drake_crack.planning.system import ContactPlanner
 from drake_crack.scenario import Scenario
 from drake_crack.station.gelsight import GELSIGHT
+from drake_crack.station.info import station_info
 from drake_crack.station.station import MakeStation
+from drake_crack.tactile.meshcat_view import InspectionView
 from drake_crack.tactile.reconstructor import TactileReconstructor
 from drake_crack.tactile.segmenter import (DEFAULT_TACTILE_WEIGHTS, TactileCrackSegmenter,
                                            TactileSegmentation)
 from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS, VisualCrackSegmenter
+
+
+# How often the Meshcat view looks for a new plan or verdict (simulated s): a touch takes ~1.5 s.
+INSPECTION_VIEW_PERIOD_S = 0.25
 
 
 class PlanTargets(LeafSystem):
@@ -90,6 +97,16 @@ def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
                     reconstructor.GetInputPort("X_EC"))
     builder.Connect(segmenter.GetOutputPort("segmentation"),
                     reconstructor.GetInputPort("segmentation"))
+    if meshcat is not None:
+        view = builder.AddNamedSystem("inspection_view", InspectionView(
+            meshcat, station_info(scenario).X_WS.translation(), INSPECTION_VIEW_PERIOD_S))
+        builder.Connect(planner.GetOutputPort("contact_plan"), view.GetInputPort("contact_plan"))
+        builder.Connect(sequencer.GetOutputPort("touch_log"), view.GetInputPort("touch_log"))
+        builder.Connect(tactile.get_output_port(), view.GetInputPort("tactile_results"))
+        builder.Connect(station.GetOutputPort("gelsight.X_EC_believed"),
+                        view.GetInputPort("X_EC"))
+        builder.Connect(sequencer.GetOutputPort("done"), view.GetInputPort("done"))
+        builder.Connect(reconstructor.get_output_port(), view.GetInputPort("tactile_report"))
     builder.ExportOutput(segmenter.GetOutputPort("segmentation"), "segmentation")
     builder.ExportOutput(planner.GetOutputPort("contact_plan"), "contact_plan")
     builder.ExportOutput(sequencer.GetOutputPort("touch_log"), "touch_log")

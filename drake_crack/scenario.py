@@ -383,7 +383,10 @@ class PlannerConfig:
     """Contact planning (paper Sec. III-A): contacts along each skeleton edge no further apart than
     ``spacing_fraction`` × the GelSight view length; skeleton spurs shorter than
     ``spur_prune_mm`` are pruned; branch points closer than ``branch_merge_mm`` are one crossing;
-    isolated specks shorter than ``min_isolated_edge_mm`` are not touched.
+    isolated specks shorter than ``min_isolated_edge_mm`` are not touched. Fragments that continue
+    one another — end points at most ``join_gap_mm`` apart, each fragment (its last
+    ``join_reach_mm``) pointing within ``join_angle_deg`` of the other's end, the gap on the part's
+    top face — are joined into one chain (a crack the mask threshold cut).
 
     Depth is fitted over ``depth_window_px`` for positions and ``normal_window_px`` for the
     surface normal (about the sensor's view), windows doubling up to ``max_depth_window_px`` where
@@ -399,6 +402,9 @@ class PlannerConfig:
     spur_prune_mm: float = 2.0
     branch_merge_mm: float = 1.5
     min_isolated_edge_mm: float = 1.0
+    join_gap_mm: float = 4.0
+    join_angle_deg: float = 30.0
+    join_reach_mm: float = 2.0
     depth_window_px: int = 21
     normal_window_px: int = 41
     max_depth_window_px: int = 161
@@ -490,6 +496,25 @@ class ContactDetectorConfig:
 
 
 @dataclass
+class CracksConfig:
+    """The cracks an inspection reports (``cracks.json``, ``drake_crack.tactile.cracks``).
+
+    Width is profiled every ``profile_step_mm`` of centreline from the tactile centreline points
+    within ``association_mm`` of the visual chain (from the visual mask where no touch reached).
+    A real crack is compared with the tolerable width of its ``exposure`` in
+    ``tolerable_width_mm`` (defaults: ACI 224R-01 Table 4.1 — dry air or protective membrane
+    0.41 mm; humidity, moist air, soil 0.30; de-icing chemicals 0.18; seawater and spray,
+    wetting and drying 0.15; water-retaining structures 0.10)."""
+
+    exposure: str = "humidity"
+    tolerable_width_mm: dict[str, float] = field(default_factory=lambda: {
+        "dry_air": 0.41, "humidity": 0.30, "de_icing_chemicals": 0.18, "seawater": 0.15,
+        "water_retaining": 0.10})
+    profile_step_mm: float = 1.0
+    association_mm: float = 1.5
+
+
+@dataclass
 class Scenario:
     """One inspection set-up. ``random_seed`` seeds every simulated noise source."""
 
@@ -506,6 +531,7 @@ class Scenario:
     planner: PlannerConfig = field(default_factory=PlannerConfig)
     motion: MotionLimits = field(default_factory=MotionLimits)
     contact_detector: ContactDetectorConfig = field(default_factory=ContactDetectorConfig)
+    cracks: CracksConfig = field(default_factory=CracksConfig)
 
 
 class ScenarioError(InputError):
@@ -705,6 +731,16 @@ def _check_real_arm(arm: "RtdeUr5") -> None:
     _check_device(arm.gelsight_device)
 
 
+def _check_cracks(c: "CracksConfig") -> None:
+    for name, width in c.tolerable_width_mm.items():
+        _at_least(width, f"cracks.tolerable_width_mm.{name}", 0.0)
+    if c.exposure not in c.tolerable_width_mm:
+        raise ScenarioError(f"cracks.exposure: must be one of {sorted(c.tolerable_width_mm)}, "
+                            f"got {c.exposure!r}")
+    _at_least(c.profile_step_mm, "cracks.profile_step_mm", 0.0)
+    _at_least(c.association_mm, "cracks.association_mm", 0.0)
+
+
 def validate(scenario: Scenario) -> Scenario:
     """Checks the values a schema cannot (lengths, signs, ranges, choices); raises naming the
     key. Loading also checks that the structure's spec file exists."""
@@ -775,6 +811,10 @@ def validate(scenario: Scenario) -> Scenario:
     if not s.planner.depth_window_px <= s.planner.max_depth_window_px:
         raise ScenarioError(f"planner.max_depth_window_px: must be at least depth_window_px "
                             f"({s.planner.depth_window_px}), got {s.planner.max_depth_window_px}")
+    _check_cracks(s.cracks)
+    if not s.planner.join_angle_deg < 90:
+        raise ScenarioError(f"planner.join_angle_deg: must be in (0, 90), "
+                            f"got {s.planner.join_angle_deg}")
     if not 0 < s.planner.spacing_fraction <= 1:
         raise ScenarioError(f"planner.spacing_fraction: must be in (0, 1], "
                             f"got {s.planner.spacing_fraction}")

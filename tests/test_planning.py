@@ -252,3 +252,60 @@ def test_top_face_outline_is_the_part_rectangle_under_the_cracks():
     gap, _ = distance_to_outline(np.column_stack([true, np.zeros(4)]), outline)
     assert gap.max() <= 0.001
     assert len(top_face_outline_W(np.zeros((H, W), bool), depth, K, X_WC)) == 0
+
+
+def _cut(mask, columns):
+    mask = mask.copy()
+    for c0, width in columns:
+        mask[:, c0:c0 + width] = False
+    return mask
+
+
+def test_a_crack_cut_into_fragments_is_planned_as_one_chain():
+    """A straight crack cut by gaps of 2 px and 1 px (the mask threshold) is one chain with
+    the contacts of the uncut crack; without joining it is three edges whose ends pile up."""
+    whole = draw(SHAPES["line"][0])
+    cut = _cut(whole, [(533, 2), (667, 1)])
+    depth = plane_depth()
+    uncut_plan = plan_contacts(whole, depth, K, X_WC, PARAMS)
+    plan = plan_contacts(cut, depth, K, X_WC, PARAMS)
+    assert plan.joins == 2 and len(plan.edges) == 1, plan.message
+    assert len(plan.contacts) == len(uncut_plan.contacts)
+    on = np.array([c.p_W for c in plan.contacts_on(0)])
+    assert np.linalg.norm(np.diff(on, axis=0), axis=1).max() < spacing_m(PARAMS)
+    assert footprint_coverage(plan) >= 0.99
+    apart = plan_contacts(cut, depth, K, X_WC, PlannerConfig(join_gap_mm=0.1))
+    assert apart.joins == 0 and len(apart.edges) == 3
+    assert len(apart.contacts) > len(plan.contacts)
+
+
+def test_parallel_cracks_3_mm_apart_stay_two():
+    # 3 mm at the camera's 0.33 m is 8.4 px; the ends face each other across, not along.
+    mask = draw([[[400, 356], [800, 356]], [[400, 364], [800, 364]]], width=3)
+    plan = plan_contacts(mask, plane_depth(), K, X_WC, PARAMS)
+    assert plan.joins == 0 and len(plan.edges) == 2, plan.message
+
+
+def test_fragments_are_not_joined_across_the_part_edge():
+    """Two collinear fragments 2 mm apart: joined on the part's top face; not where the gap
+    spans the part's edge (one fragment on the table beyond it)."""
+    table = plane_depth(noise_m=0.0)
+    v, u = np.mgrid[0:H, 0:W]
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((H, W))], -1)
+    d_W = rays @ X_WC.rotation().matrix().T
+    t_top = -(X_WC.translation()[2] - 0.012) / d_W[..., 2]
+    p_top = X_WC.translation() + d_W * t_top[..., None]
+    rng = np.random.default_rng(2)
+
+    def plan_with_edge_at(edge_u: int):
+        # The box's top ends at the world x that column edge_u sees on it.
+        on_box = (p_top[..., 0] <= p_top[360, edge_u, 0]) & (np.abs(p_top[..., 1]) < 0.05)
+        depth = np.where(on_box, t_top, table) + rng.normal(0, 0.0005, table.shape)
+        mask = draw([[[400, 360], [600, 360]], [[606, 360], [800, 360]]], width=4)
+        mask &= on_box | (u > edge_u + 2)
+        return plan_contacts(mask, depth.astype(np.float32), K, X_WC, PARAMS)
+
+    on_top = plan_with_edge_at(1000)
+    assert on_top.joins == 1 and len(on_top.edges) == 1, on_top.message
+    across = plan_with_edge_at(602)
+    assert across.joins == 0, across.message

@@ -55,6 +55,12 @@ def test_yaml_values_override_defaults():
     ("contact_detector:\n  threshold_N: 30.0", "contact_detector: needs 0 < threshold_N"),
     ("camera: [1, 2", "not valid YAML"),
     ("planner:\n  depth_inlier_mm: 0.0", "planner.depth_inlier_mm: must be > 0, got 0.0"),
+    ("planner:\n  join_gap_mm: -1.0", "planner.join_gap_mm: must be > 0, got -1.0"),
+    ("planner:\n  join_angle_deg: 120.0", "planner.join_angle_deg: must be in (0, 90), got 120.0"),
+    ("cracks:\n  exposure: moon", "cracks.exposure: must be one of ['de_icing_chemicals',"),
+    ("cracks:\n  tolerable_width_mm: {dry_air: 0.0}",
+     "cracks.tolerable_width_mm.dry_air: must be > 0, got 0.0"),
+    ("cracks:\n  profile_step_mm: 0", "cracks.profile_step_mm: must be > 0"),
 ])
 def test_bad_scenarios_fail_naming_the_key(text, message):
     with pytest.raises(ScenarioError) as error:

@@ -60,11 +60,35 @@ def aggregate(runs: list[dict]) -> dict:
               m["metrics"]["reconstruction"]["active_tactile"]["robot_time_s"]
               for m in runs if "passive_tactile" in m["metrics"]["reconstruction"]]
     return {"table2": table2, "table3": table3, "edges": edges, "edges_paper_rule": edges_paper,
-            "presses": _presses(runs),
+            "presses": _presses(runs), "cracks": _cracks(runs),
             "passive_over_active_robot_time": [round(r, 2) for r in ratios],
             "real_time_factor": _mean_sd([m["metrics"].get("timing", {}).get("active", {}).get(
                 "real_time_factor") for m in runs]),
             "wall_s_per_run": _mean_sd([m["metrics"]["wall_s"] for m in runs])}
+
+
+def _cracks(runs: list[dict]) -> dict:
+    """The reported cracks against the true ones over all runs (``metrics.crack_scores`` of
+    each): counts summed; width errors over every tactile width sample, length errors over
+    every matched true crack (means weighted so, maxima over all)."""
+    rows = [r["metrics"].get("cracks") for r in runs]
+    rows = [r for r in rows if r]
+    if not rows:
+        return {}
+    counts = {k: sum(r[k] for r in rows) for k in ("true_real", "true_fakes", "matched", "missed",
+                                                     "spurious", "fakes_reported_fake",
+                                                     "width_samples")}
+
+    def pooled(key: str, weight: str) -> dict | None:
+        parts = [(r[key], r[weight]) for r in rows if r[key]]
+        total = sum(n for _, n in parts)
+        if not total:
+            return None
+        return {"mean": round(sum(p["mean"] * n for p, n in parts) / total, 4),
+                "max": round(max(p["max"] for p, _ in parts), 4)}
+
+    return {**counts, "width_error_mm": pooled("width_error_mm", "width_samples"),
+            "length_error_pct": pooled("length_error_pct", "matched")}
 
 
 def _presses(runs: list[dict]) -> dict:
@@ -198,6 +222,17 @@ def markdown_tables(result: dict) -> str:
                   + (f"; true force at the captures {force['min']:.1f}–{force['max']:.1f} N, "
                      f"{100 * force['share_in_range']:.1f} % within {low:g}–{high:g} N."
                      if force else ".")]
+    c = result.get("cracks")
+    if c:
+        width, length = c["width_error_mm"], c["length_error_pct"]
+        lines += ["", f"Cracks (cracks.json against the ground truth): real matched "
+                      f"{c['matched']}/{c['true_real']}, missed {c['missed']}, spurious "
+                      f"{c['spurious']}, fakes reported fake {c['fakes_reported_fake']}/"
+                      f"{c['true_fakes']}"
+                  + (f"; width error mean {width['mean']:.3f} mm, max {width['max']:.3f} mm "
+                     f"over {c['width_samples']} tactile samples" if width else "")
+                  + (f"; length error mean {length['mean']:.1f} %, max {length['max']:.1f} %."
+                     if length else ".")]
     if result["passive_over_active_robot_time"]:
         lines += ["", f"Passive / active robot time: {result['passive_over_active_robot_time']}"]
     lines += ["", f"Simulator real-time factor of the active runs: "

@@ -155,3 +155,118 @@ def robot_time_s(records) -> float:
     touches = [r for r in records if r.t_end_s > r.t_start_s]
     return (max(r.t_end_s for r in touches) - min(r.t_start_s for r in touches)
             if touches else 0.0)
+
+
+# A reported crack's centreline point lies on a true crack when it is within CRACK_MATCH_M (plus
+# that crack's half-width there) of its centreline; a true crack is found when at least
+# CRACK_MATCH_SHARE of its centreline has a reported point that near, and a reported crack is
+# spurious when under that share of it lies on any true crack.
+CRACK_MATCH_M = 0.002
+CRACK_MATCH_SHARE = 0.5
+
+
+def _true_cracks(records: list[dict]) -> list[tuple[cKDTree, np.ndarray, float]]:
+    """Per true crack: a tree over its centreline samples, the width (m) at each, its length."""
+    out = []
+    for r in records:
+        line = np.asarray(r["centreline_m"], float)
+        widths = np.asarray(r.get("widths_m", [0.0] * len(line)), float)
+        s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(line, axis=0), axis=1))])
+        samples = sample_polyline(line)
+        s_samples = np.concatenate([[0.0], np.cumsum(np.linalg.norm(
+            np.diff(samples, axis=0), axis=1))])
+        out.append((cKDTree(samples), np.interp(s_samples, s, widths), float(s[-1])))
+    return out
+
+
+def _on_truth(points_S: np.ndarray, truths) -> tuple[np.ndarray, np.ndarray]:
+    """Per point, the nearest true crack it lies on (−1: none) and the true width there (m)."""
+    which = np.full(len(points_S), -1)
+    width = np.full(len(points_S), np.nan)
+    best = np.full(len(points_S), np.inf)
+    for j, (tree, widths, _) in enumerate(truths):
+        distance, nearest = tree.query(points_S[:, :2])
+        on = (distance <= CRACK_MATCH_M + widths[nearest] / 2) & (distance < best)
+        which[on], width[on], best[on] = j, widths[nearest[on]], distance[on]
+    return which, width
+
+
+def _found(points_S: np.ndarray, truths) -> list[int]:
+    """The true cracks at least CRACK_MATCH_SHARE of whose centreline these points reach."""
+    if not len(points_S):
+        return []
+    tree = cKDTree(points_S[:, :2])
+    found = []
+    for j, (true_tree, widths, _) in enumerate(truths):
+        distance, _ = tree.query(true_tree.data)
+        if np.mean(distance <= CRACK_MATCH_M + widths / 2) >= CRACK_MATCH_SHARE:
+            found.append(j)
+    return found
+
+
+def _sampled(cracks, X_WS: RigidTransform) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Every crack's centreline every 0.1 mm (structure frame), the crack each sample is of and
+    the centreline length it stands for (m)."""
+    points, owner, lengths = [], [], []
+    for k, crack in enumerate(cracks):
+        for line in crack.centrelines_W():
+            p = to_structure_frame(sample_polyline(line), X_WS)
+            step = np.linalg.norm(np.diff(p, axis=0), axis=1)
+            points.append(p[1:])
+            lengths.append(step)
+            owner.append(np.full(len(step), k))
+    if not points:
+        return np.zeros((0, 3)), np.zeros(0, int), np.zeros(0)
+    return np.concatenate(points), np.concatenate(owner), np.concatenate(lengths)
+
+
+def crack_scores(cracks, gt: dict, X_WS: RigidTransform) -> dict:
+    """The reported cracks (``drake_crack.tactile.cracks.Crack``) against the true ones: true
+    cracks matched by the real verdicts' centrelines (overlap, see ``CRACK_MATCH_SHARE``) and
+    missed, real verdicts lying on no true crack (spurious), true fakes covered by fake verdicts;
+    the width error (mm) of every tactile width sample against the true width where it lies, and
+    the length error (%) of each matched true crack: the reported centreline lying on it against
+    its length."""
+    real_truths, fake_truths = _true_cracks(gt["real_cracks"]), _true_cracks(gt["fakes"])
+    real = [c for c in cracks if c.verdict == "real"]
+    fake = [c for c in cracks if c.verdict == "fake"]
+    points, owner, lengths = _sampled(real, X_WS)
+    on, _ = _on_truth(points, real_truths)
+    matched = _found(points, real_truths)
+    spurious = sum(1 for k in range(len(real))
+                   if (owner == k).any() and np.mean(on[owner == k] >= 0) < CRACK_MATCH_SHARE)
+    fake_points, _, _ = _sampled(fake, X_WS)
+    width_errors = []
+    for crack in real:
+        samples = [w for w in crack.samples if w.source == "tactile"]
+        if samples:
+            p_S = to_structure_frame(np.array([w.p_W for w in samples]), X_WS)
+            which, width = _on_truth(p_S, real_truths)
+            width_errors += [abs(w.width_mm - 1e3 * t) for w, j, t in zip(samples, which, width)
+                             if j >= 0]
+    length_errors = [100.0 * abs(float(lengths[on == j].sum()) - real_truths[j][2])
+                     / real_truths[j][2] for j in matched]
+
+    def summary(values):
+        return ({"mean": round(float(np.mean(values)), 4), "max": round(float(np.max(values)), 4)}
+                if values else None)
+
+    return {"true_real": len(real_truths), "true_fakes": len(fake_truths),
+            "matched": len(matched), "missed": len(real_truths) - len(matched),
+            "spurious": spurious, "fakes_reported_fake": len(_found(fake_points, fake_truths)),
+            "width_error_mm": summary(width_errors), "width_samples": len(width_errors),
+            "length_error_pct": summary(length_errors)}
+
+
+def true_widths_mm(points_S: np.ndarray, gt: dict) -> np.ndarray:
+    """Per point (structure frame), the true width (mm) at the nearest real crack's centreline
+    point; NaN without real cracks."""
+    points_S = np.asarray(points_S, float).reshape(-1, 3)
+    best = np.full(len(points_S), np.inf)
+    widths_mm = np.full(len(points_S), np.nan)
+    for tree, widths, _ in _true_cracks(gt["real_cracks"]):
+        distance, nearest = tree.query(points_S[:, :2])
+        closer = distance < best
+        best[closer] = distance[closer]
+        widths_mm[closer] = 1e3 * widths[nearest[closer]]
+    return widths_mm

@@ -6,7 +6,9 @@ scan through the same touch controller and reconstructs from every touch; ``all`
 
 The run folder: ``metrics.json``, ``report.html``, ``meshcat.html``, ``contact_plan.png`` and
 ``contact_plan.json`` (the plan the touches followed: contacts, edges, the part's outline),
-``touches/`` (every tactile image and its manifest, written as captured; the passive scan's in
+``cracks.json`` and ``cracks.geojson`` (the active method's cracks: verdict, evidence,
+centreline, length, width profile, against the exposure's tolerable width —
+``drake_crack.tactile.cracks``), ``touches/`` (every tactile image and its manifest, written as captured; the passive scan's in
 ``passive/touches/``), and ``status.json`` saying whether the run finished or where it stopped.
 """
 
@@ -30,8 +32,9 @@ from tqdm import tqdm
 from drake_crack.errors import InputError
 from drake_crack.evaluation import metrics as M
 from drake_crack.evaluation.baselines import aligned_vision_points, on_part, vision_points
-from drake_crack.evaluation.report import (edges_picture, ground_truth_overlay, top_view,
-                                           write_report)
+from drake_crack.evaluation.report import (crack_map, crop_camera_pictures, edges_picture,
+                                           ground_truth_overlay, part_box, top_view,
+                                           width_profile_plot, write_report)
 from drake_crack.evaluation.run_folder import RunStatus, prepare_run_folder
 from drake_crack.motion.builder import MakeTouchDiagram
 from drake_crack.motion.passive_scan import passive_targets
@@ -43,6 +46,7 @@ from drake_crack.station.info import StationInfo, station_info
 from drake_crack.station.station import MakeStation, connect_arm
 from drake_crack.structures.spec import resolve_spec
 from drake_crack.tactile.reconstruction import Reconstruction, merge, reconstruct_touch
+from drake_crack.tactile.cracks import crack_record, cracks_geojson, find_cracks
 from drake_crack.tactile.rejection import RejectionParams
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
 from drake_crack.vision import metrics as pixel_metrics
@@ -289,6 +293,30 @@ def _active_method(active: dict, info: StationInfo, gt: dict, labels, out: Path,
                         np.concatenate([recon.outline_W, recon.centreline_W]), log)
 
 
+def _write_cracks(active: dict, info: StationInfo, gt: dict, scenario: Scenario, out: Path,
+                  result: dict, pictures: dict) -> list[dict]:
+    """``cracks.json`` and ``cracks.geojson`` in the run folder, the cracks' scores, their map
+    and each real crack's width profile; returns the records."""
+    cracks = find_cracks(active["plan"], active["report"], active["log"],
+                         active["segmentation"].mask, info.camera_K, info.X_WC_believed,
+                         scenario.cracks, RejectionParams().min_area_fraction)
+    records = [crack_record(c, info.X_WS, scenario.cracks) for c in cracks]
+    (out / "cracks.json").write_text(json.dumps({
+        "frames": "W world; S the structure (centre of its top face); metres",
+        "exposure": scenario.cracks.exposure,
+        "tolerable_width_mm": scenario.cracks.tolerable_width_mm[scenario.cracks.exposure],
+        "cracks": records}, indent=1))
+    (out / "cracks.geojson").write_text(json.dumps(cracks_geojson(records), indent=1))
+    result["cracks"] = M.crack_scores(cracks, gt, info.X_WS)
+    pictures["cracks: reported centrelines and ids over the ground truth"] = crack_map(gt, records)
+    for crack, record in zip(cracks, records):
+        if crack.verdict == "real" and crack.samples:
+            truth = M.true_widths_mm(M.to_structure_frame(
+                np.array([w.p_W for w in crack.samples]), info.X_WS), gt)
+            pictures[f"crack #{crack.id}: width profile"] = width_profile_plot(record, truth)
+    return records
+
+
 def _passive_method(passive: dict, result: dict) -> MethodResult:
     log, recon = passive["log"], passive["reconstruction"]
     result["touches"]["passive"] = sum(1 for r in log.records if r.captured)
@@ -310,6 +338,7 @@ def _inspect(scenario: Scenario, method: str, out: Path, status: RunStatus, resu
     result["structure"] = info.structure.name
     methods: list[MethodResult] = []
     pictures: dict[str, np.ndarray] = {}
+    crack_records: list[dict] = []
     # The vision baselines come from the active run's capture; alone they still need one.
     if method in ("active", "all", "vision", "aligned-vision"):
         status.at("active inspection" if scenario.arm.simulated
@@ -323,6 +352,7 @@ def _inspect(scenario: Scenario, method: str, out: Path, status: RunStatus, resu
         if method in ("active", "all"):
             status.at("active metrics")
             methods.append(_active_method(active, info, gt, labels, out, result, pictures))
+            crack_records = _write_cracks(active, info, gt, scenario, out, result, pictures)
     if method in ("passive", "all"):
         status.at("passive scan")
         methods.append(_passive_method(run_passive(scenario, out, tactile_weights, limit_s),
@@ -339,7 +369,9 @@ def _inspect(scenario: Scenario, method: str, out: Path, status: RunStatus, resu
                         **{f"{m.name}_{kind}_W": getattr(m, f"{kind}_W") for m in methods
                            for kind in ("outline", "points")})
     (out / "metrics.json").write_text(json.dumps(result, indent=1))
-    write_report(out / "report.html", result, pictures)
+    part = camera_labels(info, (scenario.camera.height, scenario.camera.width)).part
+    pictures = crop_camera_pictures(pictures, part.shape, part_box(part))
+    write_report(out / "report.html", result, pictures, crack_records)
     (out / "meshcat.html").write_text(meshcat.StaticHtml())
     status.finished(result["wall_s"])
     return result
@@ -361,6 +393,15 @@ def format_metrics(result: dict) -> str:
         lines.append(f"  edges: real kept {e['real_kept']}/{e['real_total']}, fake rejected "
                      f"{e['fake_rejected']}/{e['fake_total']}, spurious rejected "
                      f"{e['spurious_rejected']}/{e['spurious_total']}")
+    c = result.get("cracks")
+    if c:
+        width = c["width_error_mm"] or {"mean": float("nan"), "max": float("nan")}
+        length = c["length_error_pct"] or {"mean": float("nan"), "max": float("nan")}
+        lines.append(f"  cracks: matched {c['matched']}/{c['true_real']}, missed {c['missed']}, "
+                     f"spurious {c['spurious']}, fakes reported fake {c['fakes_reported_fake']}/"
+                     f"{c['true_fakes']}; width error mean {width['mean']:.3f} max "
+                     f"{width['max']:.3f} mm, length error mean {length['mean']:.1f} max "
+                     f"{length['max']:.1f} %")
     lines.append("  reconstruction     mean mm   SD mm  max mm  coverage  robot s")
     for method, r in result.get("reconstruction", {}).items():
         if r.get("mean_mm") is None:

@@ -20,8 +20,9 @@ from drake_crack.errors import InputError, RunInterrupted, writable_folder
 
 STATUS_FILE = "status.json"
 RUN_FILES = ("status.json", "metrics.json", "metrics_partial.json", "report.html",
-             "meshcat.html", "contact_plan.png", "contact_plan.json", "arm_log.jsonl")
-RUN_FOLDERS = ("touches", "passive", "emulator")
+             "meshcat.html", "contact_plan.png", "contact_plan.json", "arm_log.jsonl",
+             "reconstruction.npz", "cracks.json", "cracks.geojson")
+RUN_FOLDERS = ("touches", "passive", "emulator", "report_files")
 
 
 def _state_of(path: Path) -> str:

@@ -18,13 +18,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 
+import cv2
 import numpy as np
 from pydrake.math import RigidTransform
 
 from drake_crack.planning.lifting import DepthError, lift_pixels
-from drake_crack.planning.part_outline import top_face_outline_W
-from drake_crack.planning.skeleton import merge_close_branch_points, prune_spurs
-from drake_crack.skeleton import KEY_END, thin
+from drake_crack.planning.part_outline import segment_leaves_outline, top_face_outline_W
+from drake_crack.planning.skeleton import find_joins, merge_close_branch_points, prune_spurs
+from drake_crack.skeleton import KEY_END, skeleton_graph, thin
 from drake_crack.scenario import PlannerConfig
 from drake_crack.station.gelsight import GELSIGHT
 
@@ -66,6 +67,7 @@ class ContactPlan:
     part_outline_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # top face
     message: str = ""
     capture_time_s: float = float("nan")     # of the capture it was planned from (the system's)
+    joins: int = 0                           # fragments joined across gaps (``find_joins``)
 
     def __deepcopy__(self, memo) -> "ContactPlan":
         # A published plan is never changed; Drake clones the planner's state on every poll, and
@@ -126,6 +128,21 @@ def _frame(normal_W: np.ndarray, towards_W: np.ndarray) -> np.ndarray:
     return np.column_stack([x, np.cross(z, x), z])
 
 
+def _joined(skeleton: np.ndarray, joins, p_img: np.ndarray, lift) -> tuple[np.ndarray, object]:
+    """The skeleton with a straight pixel line across every join, thinned again (a line meets
+    its fragment's end at a corner), and its graph; ``p_img`` gains the new pixels' world points
+    (``lift``: (N, 2) pixels → (N, 3))."""
+
+    drawn = skeleton.astype(np.uint8)
+    for (ra, ca), (rb, cb) in joins:
+        cv2.line(drawn, (int(ca), int(ra)), (int(cb), int(rb)), 1, 1, lineType=cv2.LINE_8)
+    joined = thin(drawn.astype(bool))
+    new = np.argwhere(joined & ~np.isfinite(p_img[..., 0]))
+    if len(new):
+        p_img[new[:, 0], new[:, 1]] = lift(new)
+    return joined, skeleton_graph(joined)
+
+
 def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: RigidTransform,
                   params: PlannerConfig | None = None) -> ContactPlan:
     """Contacts covering the skeleton of ``mask`` (bool image), lifted through ``depth_m``
@@ -148,9 +165,15 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
         return 1e3 * _polyline_length(p_img[edge_pixels[:, 0], edge_pixels[:, 1]])
 
     skeleton, graph = prune_spurs(skeleton, world_length_mm, params.spur_prune_mm)
+    outline_W = top_face_outline_W(mask, depth_m, K, X_WC, params)
+    joins = find_joins(graph, p_img, params.join_gap_mm / 1e3, params.join_angle_deg,
+                       params.join_reach_mm / 1e3,
+                       lambda a, b: segment_leaves_outline(a, b, outline_W))
+    if joins:
+        skeleton, graph = _joined(skeleton, joins, p_img, lambda new: lift_pixels(
+            new, depth_m, K, X_WC, exclude=mask, params=params).p_W)
     graph = merge_close_branch_points(graph, world_length_mm, params.branch_merge_mm)
-    plan = ContactPlan(skeleton=skeleton,
-                       part_outline_W=top_face_outline_W(mask, depth_m, K, X_WC, params))
+    plan = ContactPlan(skeleton=skeleton, part_outline_W=outline_W, joins=len(joins))
     keep = [i for i, (a, b) in enumerate(graph.edge_nodes)
             if not (graph.node_kind[a] == KEY_END and graph.node_kind[b] == KEY_END
                     and world_length_mm(graph.edges[i]) < params.min_isolated_edge_mm)]
@@ -203,6 +226,7 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
                                      edges=tuple(slot["edges"]), pixel_rc=(r, c),
                                      kind=slot["kind"]))
     plan.message = (f"{len(plan.contacts)} contacts on {len(plan.edges)} edges "
+                    f"({plan.joins} gaps joined) "
                     f"({sum(1 for _, k in plan.key_points if k == 'end')} end points, "
                     f"{sum(1 for _, k in plan.key_points if k == 'branch')} branch points)")
     return plan

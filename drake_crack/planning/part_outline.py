@@ -79,3 +79,20 @@ def distance_to_outline(points_W: np.ndarray, outline_W: np.ndarray
     side = np.argmin(gap, axis=1)
     direction = d[side] / np.sqrt(length2[side])[:, None]
     return gap[np.arange(len(q)), side], direction
+
+
+def segment_leaves_outline(p_a_W: np.ndarray, p_b_W: np.ndarray, outline_W: np.ndarray) -> bool:
+    """Whether the segment between two world points leaves the top face's outline (seen from
+    above). The outline is convex (a rectangle), so the segment stays on the face exactly when
+    both ends do. No outline (nothing to test against): False."""
+    if len(outline_W) < 3:
+        return False
+    a = np.asarray(outline_W, float)[:, :2]
+    d = np.roll(a, -1, axis=0) - a
+    for p in (p_a_W, p_b_W):
+        q = np.asarray(p, float)[:2] - a
+        cross = d[:, 0] * q[:, 1] - d[:, 1] * q[:, 0]
+        # Inside a convex polygon the point lies on the same side of every side.
+        if not ((cross >= 0).all() or (cross <= 0).all()):
+            return True
+    return False

@@ -75,3 +75,71 @@ def merge_close_branch_points(graph: SkeletonGraph, edge_length: Callable[[np.nd
             merged.nodes[node] = graph.nodes[node]
             merged.node_kind[node] = graph.node_kind[node]
     return merged
+
+
+def _end_direction(pixels: np.ndarray, at_start: bool, p_img: np.ndarray,
+                   reach_m: float) -> np.ndarray | None:
+    """The unit direction (world) in which an edge leaves through one of its ends: from the
+    edge's point ``reach_m`` back along it (or its far end) to the end."""
+    path = pixels if at_start else pixels[::-1]
+    points = p_img[path[:, 0], path[:, 1]]
+    points = points[np.isfinite(points).all(axis=1)]
+    if len(points) < 2:
+        return None
+    steps = np.linalg.norm(np.diff(points, axis=0), axis=1)
+    back = int(np.searchsorted(np.cumsum(steps), reach_m))
+    direction = points[0] - points[min(back + 1, len(points) - 1)]
+    norm = np.linalg.norm(direction)
+    return direction / norm if norm > 0 else None
+
+
+def find_joins(graph: SkeletonGraph, p_img: np.ndarray, max_gap_m: float, max_angle_deg: float,
+               reach_m: float, crosses_edge: Callable[[np.ndarray, np.ndarray], bool]
+               ) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+    """Pairs of end points (pixels) whose fragments continue one another: the end points of two
+    different skeleton components at most ``max_gap_m`` apart (world), each fragment leaving its
+    end within ``max_angle_deg`` of the direction to the other end (directions over ``reach_m``
+    of the fragment), and the gap not crossing the part's edge (``crosses_edge(p_a_W,
+    p_b_W)``). Closest pairs first; each end joins once, and joins never close a loop.
+    ``p_img`` (H, W, 3) holds the world point of every skeleton pixel."""
+    component = {n: n for n in graph.nodes}
+
+    def root(n: int) -> int:
+        while component[n] != n:
+            component[n] = component[component[n]]
+            n = component[n]
+        return n
+
+    for a, b in graph.edge_nodes:
+        component[root(b)] = root(a)
+    ends = []
+    for pixels, (a, b) in zip(graph.edges, graph.edge_nodes):
+        if a == b:
+            continue
+        for node, at_start in ((a, True), (b, False)):
+            if graph.node_kind[node] != KEY_END:
+                continue
+            direction = _end_direction(pixels, at_start, p_img, reach_m)
+            r, c = graph.nodes[node]
+            if direction is not None and np.isfinite(p_img[r, c]).all():
+                ends.append((node, p_img[r, c], direction))
+    cos_max = np.cos(np.radians(max_angle_deg))
+    candidates = []
+    for i in range(len(ends)):
+        for j in range(i + 1, len(ends)):
+            (na, pa, da), (nb, pb, db) = ends[i], ends[j]
+            gap = pb - pa
+            distance = float(np.linalg.norm(gap))
+            if root(na) == root(nb) or distance > max_gap_m:
+                continue
+            if distance > 0 and (da @ gap / distance < cos_max or -(db @ gap) / distance < cos_max):
+                continue
+            candidates.append((distance, na, nb, pa, pb))
+    joins, used = [], set()
+    for _, na, nb, pa, pb in sorted(candidates, key=lambda c: c[0]):
+        if na in used or nb in used or root(na) == root(nb) or crosses_edge(pa, pb):
+            continue
+        used |= {na, nb}
+        component[root(nb)] = root(na)
+        joins.append((graph.nodes[na], graph.nodes[nb]))
+    return joins

@@ -72,6 +72,7 @@ class Reconstruction:
     centreline_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
     width_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
     touches: int = 0
+    centreline_touch: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # (M,) index
 
 
 def press_depth_m(press_force_N: float, geometry: GelSightGeometry = GELSIGHT) -> float:
@@ -350,10 +351,17 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
         corners_W=corners)
 
 
-def merge(touches: list[TouchReconstruction]) -> Reconstruction:
+def merge(touches: list[TouchReconstruction], indices: list[int] | None = None
+          ) -> Reconstruction:
+    """All touches' points as one reconstruction; ``indices`` (the touches' log indices) label
+    each centreline point with the touch it came from (−1 without)."""
     if not touches:
         return Reconstruction()
+    indices = indices if indices is not None else [-1] * len(touches)
     return Reconstruction(outline_W=np.concatenate([t.outline_W for t in touches]),
                           centreline_W=np.concatenate([t.centreline_W for t in touches]),
                           width_m=np.concatenate([t.width_m for t in touches]),
-                          touches=len(touches))
+                          touches=len(touches),
+                          centreline_touch=np.concatenate([
+                              np.full(len(t.centreline_W), i, int)
+                              for t, i in zip(touches, indices)]))

@@ -47,6 +47,9 @@ class TactileReport:
     refined_mask: np.ndarray | None = None
     refined_mask_paper: np.ndarray | None = None
     reconstruction: Reconstruction = field(default_factory=Reconstruction)
+    # Per captured touch (log index): the crack share of its mask after the part's edge and
+    # contradicted regions are taken out — what the rules judged.
+    crack_fraction_by_touch: dict[int, float] = field(default_factory=dict)
 
     @property
     def rejected(self) -> set[int]:
@@ -119,13 +122,15 @@ def make_report(plan: ContactPlan, log: TouchLog, results: TactileResults, X_EC:
                    for r in log.records if r.index in raw}
     by_index = _confirmed(log.records, off_outline, X_EC, params)
     verdicts = judge_edges(edge_crack_fractions(plan, log.records, by_index), params)
-    report = TactileReport(verdicts=verdicts)
+    report = TactileReport(verdicts=verdicts, crack_fraction_by_touch={
+        i: result.crack_fraction for i, result in by_index.items()})
+    supporting = [r for r in log.records if r.index in by_index and _supports_a_crack(
+        r, by_index[r.index], plan, report.rejected, params)]
     report.reconstruction = merge([
         reconstruct_touch(by_index[r.index].mask, RigidTransform(r.X_WE), X_EC,
                           press_force_N=r.press_force_N, near_W=_checked_edges_W(r, plan),
                           association_m=params.association_m)
-        for r in log.records if r.index in by_index and _supports_a_crack(
-            r, by_index[r.index], plan, report.rejected, params)])
+        for r in supporting], [r.index for r in supporting])
     if visual_mask is not None:
         report.refined_mask_paper = refine_mask(visual_mask, plan, report.rejected_paper)
         report.refined_mask = refine_mask(visual_mask, plan, report.rejected)

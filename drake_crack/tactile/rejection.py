@@ -25,8 +25,9 @@ class RejectionParams:
     association_m: float = 0.003
     # A felt region lying along the part outline the camera saw (median within this band, its
     # long axis within this angle of the side) is that edge: the band covers the hand-eye error
-    # and the gel's wrap round the edge (≈ 2 mm each).
-    edge_band_m: float = 0.004
+    # and the gel's wrap round the edge (≈ 2 mm each), and the stereo matcher's fattening of the
+    # part's top over the table beside it (2–4 mm at 0.33 m on the side a D435 does not shadow).
+    edge_band_m: float = 0.006
     edge_parallel_deg: float = 20.0
     # The edge as the touch felt it (``felt_part_edge``): a straight rim of the tactile image
     # departing from its blur by this much (8-bit levels over the channels), with votes of at

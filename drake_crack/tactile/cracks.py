@@ -1,0 +1,254 @@
+"""Cracks as an inspector reads them: each crack with its verdict, centreline, length and width.
+
+A crack is one connected piece of the planned skeleton (after fragments are joined,
+``drake_crack.planning.skeleton.find_joins``): its edges, the contacts on them and the touches
+made there. Its verdict: ``real`` when a touch on it felt a crack on an edge the rules kept,
+``fake`` when every edge touched was rejected, ``unconfirmed`` when no touch reached it; the
+evidence is the touches that felt it and the touches that found it flat.
+
+Centreline and width, per edge, every ``profile_step_mm`` of its length: where touches reached,
+the mean position and the median width (``reconstruct_touch``: twice the distance from the
+tactile mask's skeleton to its boundary, through the pinhole model of the pressed gel, less half
+a gel pixel — see ``SKELETON_DISTANCE_BIAS_PX``) of the tactile centreline points within
+``association_mm`` of the visual chain in that step; elsewhere the visual chain's point and the
+visual mask's width there (twice its distance transform, less the same bias, times the pixel's
+footprint on the surface), marked ``vision``. Length is along that centreline. A crack's width
+is compared with the scenario's tolerable width for its exposure (ACI 224R-01 Table 4.1).
+
+Simplifications: a branched crack's edges are profiled one by one (a junction's width is each
+branch's); a chain's ends are where the visual mask ends. Pure functions.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import cv2
+import numpy as np
+from pydrake.math import RigidTransform
+from scipy.ndimage import uniform_filter1d
+from scipy.spatial import cKDTree
+
+from drake_crack.scenario import CracksConfig
+from drake_crack.station.gelsight import GELSIGHT
+
+REAL, FAKE, UNCONFIRMED = "real", "fake", "unconfirmed"
+TACTILE, VISION = "tactile", "vision"
+# The visual chain is smoothed over this many skeleton pixels each way before it is measured:
+# a one-pixel staircase is longer than the line it follows.
+CHAIN_SMOOTHING_PX = 3
+# Twice a skeleton pixel's distance to the nearest pixel outside a band of w pixels is w + 1
+# (w odd: the skeleton is the middle pixel) or w (w even): half a pixel too wide on average.
+SKELETON_DISTANCE_BIAS_PX = 0.5
+# Steps of the dense resampling the tactile points are matched against (m).
+DENSE_STEP_M = 0.0001
+
+
+@dataclass(frozen=True)
+class WidthSample:
+    s_mm: float                      # along the edge's centreline
+    p_W: np.ndarray                  # (3,) world, metres
+    width_mm: float
+    source: str                      # TACTILE or VISION
+
+
+@dataclass
+class Crack:
+    id: int
+    verdict: str
+    edges: list[int]
+    felt: list[int] = field(default_factory=list)        # touch indices that felt it
+    flat: list[int] = field(default_factory=list)        # touch indices that found it flat
+    profiles: dict[int, list[WidthSample]] = field(default_factory=dict)   # per edge
+
+    @property
+    def touches(self) -> list[int]:
+        return sorted(self.felt + self.flat)
+
+    @property
+    def samples(self) -> list[WidthSample]:
+        return [w for e in self.edges for w in self.profiles.get(e, [])]
+
+    @property
+    def length_mm(self) -> float:
+        total = 0.0
+        for samples in self.profiles.values():
+            if len(samples) > 1:
+                p = np.array([w.p_W for w in samples])
+                total += 1e3 * float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+        return total
+
+    def widths_mm(self, source: str | None = None) -> np.ndarray:
+        return np.array([w.width_mm for w in self.samples if source in (None, w.source)])
+
+    @property
+    def width_source(self) -> str:
+        """The widths' source: tactile where any touch measured this crack."""
+        return TACTILE if len(self.widths_mm(TACTILE)) else VISION
+
+    @property
+    def max_width_mm(self) -> float:
+        w = self.widths_mm(self.width_source)
+        return float(w.max()) if len(w) else float("nan")
+
+    @property
+    def mean_width_mm(self) -> float:
+        w = self.widths_mm(self.width_source)
+        return float(w.mean()) if len(w) else float("nan")
+
+    def centrelines_W(self) -> list[np.ndarray]:
+        return [np.array([w.p_W for w in self.profiles[e]]) for e in self.edges
+                if len(self.profiles.get(e, [])) > 1]
+
+
+def _resample(points: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Points every ``step_m`` along a polyline, and their arclength (m)."""
+    s = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))])
+    if s[-1] <= 0:
+        return points[:1], s[:1]
+    at = np.arange(0.0, s[-1], step_m)
+    if s[-1] - at[-1] > 1e-9 * step_m:
+        at = np.append(at, s[-1])
+    return np.column_stack([np.interp(at, s, points[:, k]) for k in range(3)]), at
+
+
+def vision_widths_m(pixels_rc: np.ndarray, points_W: np.ndarray, mask: np.ndarray,
+                    K: np.ndarray, X_WC: RigidTransform) -> np.ndarray:
+    """The visual mask's width (m) at skeleton pixels: twice the distance to the mask's
+    boundary less ``SKELETON_DISTANCE_BIAS_PX``, times the pixel's footprint at the point's
+    depth."""
+    distance = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2,
+                                     cv2.DIST_MASK_PRECISE)[1:-1, 1:-1]
+    z_C = (X_WC.inverse().multiply(points_W.T).T)[:, 2]
+    px = np.maximum(2.0 * distance[pixels_rc[:, 0], pixels_rc[:, 1]]
+                    - SKELETON_DISTANCE_BIAS_PX, 0.0)
+    return px * z_C / K[0, 0]
+
+
+def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.ndarray,
+                 tactile_width_m: np.ndarray, config: CracksConfig) -> list[WidthSample]:
+    """The width samples of one edge: its visual chain (world points in order, with the visual
+    width at each) against the tactile centreline points near it (see the module)."""
+    keep = np.isfinite(chain_W).all(axis=1)
+    chain_W, chain_width_m = chain_W[keep], chain_width_m[keep]
+    if len(chain_W) < 2:
+        return []
+    smooth = uniform_filter1d(chain_W, 2 * CHAIN_SMOOTHING_PX + 1, axis=0, mode="nearest")
+    smooth[0], smooth[-1] = chain_W[0], chain_W[-1]
+    dense, s_dense = _resample(smooth, DENSE_STEP_M)
+    s_chain = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(smooth, axis=0), axis=1))])
+    step = config.profile_step_mm / 1e3
+    bins = max(int(np.ceil(s_dense[-1] / step)), 1)
+    s_tactile = np.zeros(0)
+    if len(tactile_W):
+        distance, nearest = cKDTree(dense).query(tactile_W)
+        # Points past the chain's ends are the view's overhang, not more of this chain.
+        near = ((distance <= config.association_mm / 1e3) & (nearest > 0)
+                & (nearest < len(dense) - 1))
+        tactile_W, tactile_width_m = tactile_W[near], tactile_width_m[near]
+        s_tactile = s_dense[nearest[near]]
+    which = np.minimum((s_tactile / step).astype(int), bins - 1)
+    samples = []
+    for b in range(bins):
+        s_mid = min((b + 0.5) * step, s_dense[-1])
+        here = which == b
+        if here.any():
+            p = tactile_W[here].mean(axis=0)
+            width = float(np.median(tactile_width_m[here]))
+            source = TACTILE
+        else:
+            p = np.array([np.interp(s_mid, s_dense, dense[:, k]) for k in range(3)])
+            width = float(np.interp(s_mid, s_chain, chain_width_m))
+            source = VISION
+        samples.append(WidthSample(round(1e3 * s_mid, 3), p, 1e3 * width, source))
+    # The chain's ends, so the centreline's length runs end to end.
+    first, last = samples[0], samples[-1]
+    samples.insert(0, WidthSample(0.0, smooth[0], first.width_mm, first.source))
+    samples.append(WidthSample(round(1e3 * s_dense[-1], 3), smooth[-1], last.width_mm,
+                               last.source))
+    return samples
+
+
+def _verdict(edges: list[int], verdicts: dict) -> str:
+    touched = [verdicts[e] for e in edges if e in verdicts and verdicts[e].touches > 0]
+    if not touched:
+        return UNCONFIRMED
+    return FAKE if all(v.rejected for v in touched) else REAL
+
+
+def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC: RigidTransform,
+                config: CracksConfig, min_area_fraction: float) -> list[Crack]:
+    """The cracks of an active inspection: ``plan`` (ContactPlan), ``report`` (TactileReport),
+    ``log`` (TouchLog), the visual mask and the believed camera it was lifted with;
+    ``min_area_fraction`` is the rejection rule's threshold for a touch that felt a crack."""
+    if plan.skeleton is None or not plan.edges:
+        return []
+    count, labels = cv2.connectedComponents(plan.skeleton.astype(np.uint8), connectivity=8)
+    component = {e: int(labels[tuple(pix[len(pix) // 2])]) for e, pix in plan.edge_pixels.items()}
+    recon = report.reconstruction
+    cracks = []
+    for label in sorted(set(component.values())):
+        edges = sorted(e for e, c in component.items() if c == label)
+        crack = Crack(id=len(cracks), verdict=_verdict(edges, report.verdicts), edges=edges)
+        for record in log.records:
+            if record.target_id >= len(plan.contacts) or not record.captured:
+                continue
+            if set(plan.contacts[record.target_id].edges) & set(edges):
+                fraction = report.crack_fraction_by_touch.get(record.index, 0.0)
+                (crack.felt if fraction >= min_area_fraction else crack.flat).append(record.index)
+        mine = np.isin(recon.centreline_touch, crack.felt) if crack.verdict == REAL else \
+            np.zeros(len(recon.centreline_W), bool)
+        for e in edges:
+            chain = plan.edges[e]
+            widths = vision_widths_m(plan.edge_pixels[e], np.nan_to_num(chain), visual_mask, K,
+                                     X_WC)
+            tactile_width = np.maximum(
+                recon.width_m[mine] - SKELETON_DISTANCE_BIAS_PX * GELSIGHT.pixel_m, 0.0)
+            crack.profiles[e] = edge_profile(chain, widths, recon.centreline_W[mine],
+                                             tactile_width, config)
+        cracks.append(crack)
+    return cracks
+
+
+def crack_record(crack: Crack, X_WS: RigidTransform, config: CracksConfig) -> dict:
+    """One crack as ``cracks.json`` writes it (world and structure frames, metres; widths and
+    lengths in mm)."""
+    X_SW = X_WS.inverse()
+    tolerable = config.tolerable_width_mm[config.exposure]
+    record = {
+        "id": crack.id, "verdict": crack.verdict,
+        "evidence": {"felt": crack.felt, "flat": crack.flat},
+        "edges": crack.edges, "touches": crack.touches,
+        "centreline_W_m": [np.round(c, 6).tolist() for c in crack.centrelines_W()],
+        "centreline_S_m": [np.round(X_SW.multiply(c.T).T, 6).tolist()
+                           for c in crack.centrelines_W()],
+        "length_mm": round(crack.length_mm, 2),
+        "width_source": crack.width_source,
+        "max_width_mm": round(crack.max_width_mm, 3),
+        "mean_width_mm": round(crack.mean_width_mm, 3),
+        "width_profile": [{"edge": e, "s_mm": w.s_mm, "width_mm": round(w.width_mm, 3),
+                           "source": w.source} for e in crack.edges
+                          for w in crack.profiles.get(e, [])],
+        "exposure": config.exposure, "tolerable_width_mm": tolerable,
+    }
+    if crack.verdict == REAL:
+        record["exceeds_tolerable"] = bool(crack.max_width_mm > tolerable)
+    return record
+
+
+def cracks_geojson(records: list[dict]) -> dict:
+    """A GeoJSON FeatureCollection of the cracks: each crack's centreline in the structure frame
+    (x, y in mm; one LineString, or a MultiLineString for a branched crack) with its record's
+    figures as properties."""
+    features = []
+    for r in records:
+        lines = [[[round(1e3 * x, 3), round(1e3 * y, 3)] for x, y, _ in line]
+                 for line in r["centreline_S_m"]]
+        geometry = ({"type": "LineString", "coordinates": lines[0]} if len(lines) == 1 else
+                    {"type": "MultiLineString", "coordinates": lines})
+        properties = {k: v for k, v in r.items() if k not in ("centreline_W_m", "centreline_S_m")}
+        features.append({"type": "Feature", "id": r["id"], "geometry": geometry,
+                         "properties": properties})
+    return {"type": "FeatureCollection", "name": "cracks",
+            "crs_note": "structure frame S (centre of the top face), millimetres",
+            "features": features}

@@ -1,0 +1,179 @@
+"""Cracks as results (``drake_crack.tactile.cracks``) and their scores against the truth, on
+hand-made touches of a straight gap of known width (exact tactile masks: noise off)."""
+
+import json
+
+import numpy as np
+import pytest
+from pydrake.math import RigidTransform, RotationMatrix
+
+from drake_crack.evaluation.metrics import crack_scores
+from drake_crack.motion.touch_log import TouchLog, TouchRecord
+from drake_crack.planning.contacts import Contact, ContactPlan
+from drake_crack.scenario import CracksConfig
+from drake_crack.station.gelsight import GELSIGHT, webcam_K
+from drake_crack.tactile.cracks import (FAKE, REAL, TACTILE, crack_record, cracks_geojson,
+                                        find_cracks, vision_widths_m)
+from drake_crack.tactile.reconstructor import make_report
+from drake_crack.tactile.rejection import RejectionParams
+from drake_crack.tactile.segmenter import TactileResult, TactileResults
+
+X_WE0 = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+X_WC0 = X_WE0 @ GELSIGHT.X_GC
+ALONG_W = X_WC0.rotation().multiply([1.0, 0.0, 0.0])
+CHAIN_STEP_M = 0.00036          # the camera's pixel on the part
+
+
+def _gap_mask(width_m: float) -> np.ndarray:
+    """A straight gap along the tactile image's x axis through the view's centre."""
+    K = webcam_K()
+    v = np.arange(GELSIGHT.image_height_px)[:, None]
+    y = (v - K[1, 2]) / K[1, 1] * GELSIGHT.Z_c_m
+    return np.broadcast_to(np.abs(y) <= width_m / 2,
+                           (GELSIGHT.image_height_px, GELSIGHT.image_width_px)).copy()
+
+
+def _inspection(width_m: float, felt: bool, length_m: float = 0.03):
+    """A plan of one edge along the gap, three touches 11 mm apart on it, their masks (the
+    gap's, or empty: a painted fake), and the report the reconstructor makes of them."""
+    n = int(length_m / CHAIN_STEP_M)
+    chain_W = np.array([X_WC0.multiply([x, 0.0, GELSIGHT.Z_c_m])
+                        for x in np.linspace(-length_m / 2, length_m / 2, n)])
+    pixels = np.column_stack([np.full(n, 5), 10 + np.arange(n)])
+    skeleton = np.zeros((12, n + 20), bool)
+    skeleton[pixels[:, 0], pixels[:, 1]] = True
+    shifts = [-0.011, 0.0, 0.011]
+    contacts = [Contact(p_W=X_WC0.multiply([s, 0.0, GELSIGHT.Z_c_m]), R_W=np.eye(3), edge=0,
+                        edges=(0,), pixel_rc=(5, 10 + int((s + length_m / 2) / CHAIN_STEP_M)),
+                        kind="interior") for s in shifts]
+    plan = ContactPlan(contacts=contacts, edges={0: chain_W}, edge_pixels={0: pixels},
+                       skeleton=skeleton)
+    records = []
+    for k, s in enumerate(shifts):
+        X_WE = RigidTransform(s * ALONG_W) @ X_WE0
+        records.append(TouchRecord(
+            index=k, target_id=k, edge=0, label="interior", reason="force_threshold",
+            force_N=6.0, t_start_s=0, t_contact_s=0, t_end_s=0, wall_s=0, q=np.zeros(6),
+            X_WE=X_WE.GetAsMatrix4(), X_WF_target=X_WE.GetAsMatrix4(), wrench_W=np.zeros(6),
+            image=np.zeros((2, 2, 3), np.uint8), press_force_N=0.0))
+    mask = _gap_mask(width_m) if felt else np.zeros_like(_gap_mask(width_m))
+    results = TactileResults(tuple(TactileResult(k, mask, float(mask.mean())) for k in range(3)))
+    log = TouchLog(tuple(records))
+    report = make_report(plan, log, results, GELSIGHT.X_GC, None)
+    return plan, log, report, chain_W
+
+
+def _find(plan, log, report, config=CracksConfig()):
+    visual = np.zeros(plan.skeleton.shape, bool)
+    K = np.array([[920.0, 0, 320], [0, 920.0, 6], [0, 0, 1]])
+    return find_cracks(plan, report, log, visual, K, X_WC0, config,
+                       RejectionParams().min_area_fraction)
+
+
+@pytest.mark.parametrize("width_m", [0.0005, 0.0012, 0.0025])
+def test_the_width_profile_of_a_known_gap_is_within_0_03_mm(width_m):
+    plan, log, report, _ = _inspection(width_m, felt=True)
+    (crack,) = _find(plan, log, report)
+    assert crack.verdict == REAL and crack.felt == [0, 1, 2] and crack.flat == []
+    tactile = crack.widths_mm(TACTILE)
+    # The three 14 mm views cover 36 mm of the 30 mm chain: every millimetre is felt.
+    assert len(tactile) >= 29
+    assert np.abs(tactile - 1e3 * width_m).max() <= 0.03
+    assert crack.max_width_mm == pytest.approx(1e3 * width_m, abs=0.03)
+    assert crack.length_mm == pytest.approx(30.0, abs=0.3)
+
+
+def test_a_fake_is_reported_fake_with_its_empty_touches():
+    plan, log, report, _ = _inspection(0.001, felt=False)
+    (crack,) = _find(plan, log, report)
+    assert crack.verdict == FAKE and crack.felt == [] and crack.flat == [0, 1, 2]
+    record = crack_record(crack, RigidTransform(), CracksConfig())
+    assert record["evidence"] == {"felt": [], "flat": [0, 1, 2]}
+    assert "exceeds_tolerable" not in record and record["width_source"] == "vision"
+
+
+def test_an_untouched_crack_is_unconfirmed():
+    plan, log, report, _ = _inspection(0.001, felt=True)
+    (crack,) = _find(plan, TouchLog(()), make_report(plan, TouchLog(()), TactileResults(()),
+                                                     GELSIGHT.X_GC, None))
+    assert crack.verdict == "unconfirmed" and crack.touches == []
+
+
+def test_width_class_follows_the_exposure():
+    plan, log, report, _ = _inspection(0.00025, felt=True)
+    (crack,) = _find(plan, log, report)
+    assert not crack_record(crack, RigidTransform(), CracksConfig())["exceeds_tolerable"]
+    seawater = crack_record(crack, RigidTransform(), CracksConfig(exposure="seawater"))
+    assert seawater["exceeds_tolerable"] and seawater["tolerable_width_mm"] == 0.15
+
+
+def test_cracks_geojson_parses_and_is_in_the_structure_frame_in_mm():
+    plan, log, report, _ = _inspection(0.001, felt=True)
+    (crack,) = _find(plan, log, report)
+    X_WS = RigidTransform(RotationMatrix.MakeZRotation(0.3), [0.45, 0.02, 0.07 - 0.02])
+    record = crack_record(crack, X_WS, CracksConfig())
+    collection = json.loads(json.dumps(cracks_geojson([record])))
+    (feature,) = collection["features"]
+    assert collection["type"] == "FeatureCollection"
+    assert feature["geometry"]["type"] == "LineString"
+    assert feature["properties"]["verdict"] == REAL
+    coordinates = np.array(feature["geometry"]["coordinates"])
+    expected_S = X_WS.inverse().multiply(crack.centrelines_W()[0].T).T
+    np.testing.assert_allclose(coordinates, 1e3 * expected_S[:, :2], atol=1e-3)
+
+
+def test_the_visual_width_is_the_masks_width_on_the_surface():
+    K = np.array([[920.0, 0, 100.0], [0, 920.0, 50.0], [0, 0, 1]])
+    X_WC = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.0, 0.0, 0.33])
+    mask = np.zeros((100, 200), bool)
+    mask[45:54, 20:180] = True                          # 9 px at 0.33 m: 3.23 mm
+    pixels = np.column_stack([np.full(100, 49), 50 + np.arange(100)])
+    points_W = np.column_stack([(pixels[:, 1] - 100) / 920 * 0.33, np.zeros(100), np.zeros(100)])
+    widths = vision_widths_m(pixels, points_W, mask, K, X_WC)
+    # Within the half pixel a band of odd pixel count reads wide (SKELETON_DISTANCE_BIAS_PX).
+    assert widths == pytest.approx(9 * 0.33 / 920, abs=0.5 * 0.33 / 920 + 1e-9)
+
+
+def test_scores_match_reported_cracks_to_the_true_ones():
+    width = 0.0012
+    plan, log, report, chain_W = _inspection(width, felt=True)
+    (crack,) = _find(plan, log, report)
+    X_WS = RigidTransform(X_WC0.multiply([0.0, 0.0, GELSIGHT.Z_c_m]))
+    ends_S = X_WS.inverse().multiply(chain_W[[0, -1]].T).T[:, :2]
+    gt = {"real_cracks": [{"centreline_m": ends_S.tolist(), "widths_m": [width, width]}],
+          "fakes": [{"centreline_m": (ends_S + [0.0, 0.05]).tolist()}]}
+    scores = crack_scores([crack], gt, X_WS)
+    assert (scores["matched"], scores["missed"], scores["spurious"]) == (1, 0, 0)
+    assert scores["width_error_mm"]["max"] <= 0.03
+    assert scores["length_error_pct"]["mean"] <= 1.0
+    elsewhere = {"real_cracks": [{"centreline_m": (ends_S + [0.0, 0.02]).tolist(),
+                                  "widths_m": [width, width]}], "fakes": []}
+    scores = crack_scores([crack], elsewhere, X_WS)
+    assert (scores["matched"], scores["missed"], scores["spurious"]) == (0, 1, 1)
+
+
+def test_meshcat_shows_the_plan_the_touches_and_at_the_end_the_verdicts():
+    from pydrake.common.value import AbstractValue
+    from pydrake.geometry import Meshcat, MeshcatParams
+
+    from drake_crack.tactile.meshcat_view import ROOT, InspectionView
+
+    plan, log, report, _ = _inspection(0.001, felt=True)
+    plan.capture_time_s = 0.0
+    results = TactileResults(tuple(TactileResult(k, _gap_mask(0.001), 0.05) for k in range(3)))
+    meshcat = Meshcat(MeshcatParams(host="localhost"))
+    view = InspectionView(meshcat, X_WC0.translation(), 0.25)
+    context = view.CreateDefaultContext()
+    for name, value in [("contact_plan", plan), ("touch_log", TouchLog(log.records[:2])),
+                        ("tactile_results", results), ("X_EC", GELSIGHT.X_GC),
+                        ("tactile_report", report)]:
+        view.GetInputPort(name).FixValue(context, AbstractValue.Make(value))
+    view.GetInputPort("done").FixValue(context, [0.0])
+    view.ForcedPublish(context)
+    assert all(meshcat.HasPath(f"{ROOT}/contacts/{k}") for k in range(3))
+    assert meshcat.HasPath(f"{ROOT}/edges/0/seen") and meshcat.HasPath(f"{ROOT}/felt/1")
+    assert not meshcat.HasPath(f"{ROOT}/felt/2") and not meshcat.HasPath(f"{ROOT}/edges/0/verdict")
+    view.GetInputPort("touch_log").FixValue(context, AbstractValue.Make(log))
+    view.GetInputPort("done").FixValue(context, [1.0])
+    view.ForcedPublish(context)
+    assert meshcat.HasPath(f"{ROOT}/felt/2") and meshcat.HasPath(f"{ROOT}/edges/0/verdict")
