@@ -177,3 +177,42 @@ def test_meshcat_shows_the_plan_the_touches_and_at_the_end_the_verdicts():
     view.GetInputPort("done").FixValue(context, [1.0])
     view.ForcedPublish(context)
     assert meshcat.HasPath(f"{ROOT}/felt/2") and meshcat.HasPath(f"{ROOT}/edges/0/verdict")
+
+
+def test_a_branched_crack_over_two_true_cracks_matches_both():
+    plan, log, report, chain_W = _inspection(0.001, felt=True)
+    (crack,) = _find(plan, log, report)
+    X_WS = RigidTransform(X_WC0.multiply([0.0, 0.0, GELSIGHT.Z_c_m]))
+    ends_S = X_WS.inverse().multiply(chain_W[[0, -1]].T).T[:, :2]
+    middle = ends_S.mean(axis=0)
+    gt = {"real_cracks": [{"centreline_m": [ends_S[0].tolist(), middle.tolist()],
+                           "widths_m": [0.001, 0.001]},
+                          {"centreline_m": [middle.tolist(), ends_S[1].tolist()],
+                           "widths_m": [0.001, 0.001]}], "fakes": []}
+    scores = crack_scores([crack], gt, X_WS)
+    assert (scores["matched"], scores["missed"], scores["spurious"]) == (2, 0, 0)
+    assert scores["length_error_pct"]["max"] <= 3.0
+
+
+def test_the_report_crops_camera_pictures_inlines_jpeg_and_keeps_full_pngs(tmp_path):
+    import cv2
+
+    from drake_crack.evaluation.report import crop_camera_pictures, part_box, write_report
+
+    part = np.zeros((720, 1280), bool)
+    part[200:500, 300:900] = True
+    camera = np.random.default_rng(0).integers(0, 255, (720, 1280, 3), dtype=np.uint8)
+    other = np.zeros((100, 150, 3), np.uint8)
+    pictures = crop_camera_pictures({"camera": camera, "top": other}, part.shape, part_box(part))
+    assert pictures["camera"].shape == (300 + 80, 600 + 80, 3)
+    assert pictures["top"].shape == other.shape
+    plan, log, report, _ = _inspection(0.001, felt=True)
+    (crack,) = _find(plan, log, report)
+    page = write_report(tmp_path / "report.html", {"structure": "x", "seed": 0,
+                                                    "noise": {"camera": {"color_sigma": 2.0}}},
+                        pictures, [crack_record(crack, RigidTransform(), CracksConfig())])
+    text = page.read_text()
+    assert "data:image/jpeg;base64," in text and "data:image/png" not in text
+    assert "noise.camera.color_sigma" in text and "exceeds 0.3 mm (humidity)" in text
+    full = sorted((tmp_path / "report_files").glob("*.png"))
+    assert len(full) == 2 and cv2.imread(str(full[0])).shape == pictures["camera"].shape

@@ -223,6 +223,15 @@ def test_the_scenario_planner_settings_reach_the_plan():
     assert steps.max() < 0.007
 
 
+def _top_at(height_m: float):
+    """Per pixel, the depth and the world point where its ray meets the plane z = height_m."""
+    v, u = np.mgrid[0:H, 0:W]
+    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((H, W))], -1)
+    d_W = rays @ X_WC.rotation().matrix().T
+    t = -(X_WC.translation()[2] - height_m) / d_W[..., 2]
+    return t, X_WC.translation() + d_W * t[..., None]
+
+
 def test_top_face_outline_is_the_part_rectangle_under_the_cracks():
     """A 120 × 80 mm box, 12 mm high, yawed 15°, on a table: the outline from depth alone lies
     within a pixel's footprint of its true sides; the cracks' own depth (into the gap) is
@@ -230,11 +239,7 @@ def test_top_face_outline_is_the_part_rectangle_under_the_cracks():
     from drake_crack.planning.part_outline import distance_to_outline, top_face_outline_W
 
     table = plane_depth(noise_m=0.0)
-    v, u = np.mgrid[0:H, 0:W]
-    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((H, W))], -1)
-    d_W = rays @ X_WC.rotation().matrix().T
-    t_top = -(X_WC.translation()[2] - 0.012) / d_W[..., 2]
-    p_top = X_WC.translation() + d_W * t_top[..., None]
+    t_top, p_top = _top_at(0.012)
     yaw = np.radians(15)
     R = np.array([[np.cos(yaw), np.sin(yaw)], [-np.sin(yaw), np.cos(yaw)]])
     local = (p_top[..., :2] - [0.45, 0.0]) @ R.T
@@ -290,11 +295,7 @@ def test_fragments_are_not_joined_across_the_part_edge():
     """Two collinear fragments 2 mm apart: joined on the part's top face; not where the gap
     spans the part's edge (one fragment on the table beyond it)."""
     table = plane_depth(noise_m=0.0)
-    v, u = np.mgrid[0:H, 0:W]
-    rays = np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones((H, W))], -1)
-    d_W = rays @ X_WC.rotation().matrix().T
-    t_top = -(X_WC.translation()[2] - 0.012) / d_W[..., 2]
-    p_top = X_WC.translation() + d_W * t_top[..., None]
+    t_top, p_top = _top_at(0.012)
     rng = np.random.default_rng(2)
 
     def plan_with_edge_at(edge_u: int):
@@ -302,7 +303,7 @@ def test_fragments_are_not_joined_across_the_part_edge():
         on_box = (p_top[..., 0] <= p_top[360, edge_u, 0]) & (np.abs(p_top[..., 1]) < 0.05)
         depth = np.where(on_box, t_top, table) + rng.normal(0, 0.0005, table.shape)
         mask = draw([[[400, 360], [600, 360]], [[606, 360], [800, 360]]], width=4)
-        mask &= on_box | (u > edge_u + 2)
+        mask &= on_box | (np.arange(W)[None, :] > edge_u + 2)
         return plan_contacts(mask, depth.astype(np.float32), K, X_WC, PARAMS)
 
     on_top = plan_with_edge_at(1000)

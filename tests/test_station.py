@@ -265,7 +265,7 @@ def test_rendered_pixels_line_up_with_labels_drawn_from_the_intrinsics():
     properties.AddProperty("label", "id", RenderLabel(1))
     box.set_perception_properties(properties)
     scene_graph.RegisterAnchoredGeometry(source, box)
-    _, depth_camera = _camera_cores(camera)
+    _, depth_camera = _camera_cores(camera, camera.width, camera.height, camera.K())
     sensor = builder.AddSystem(RgbdSensor(scene_graph.world_frame_id(), RigidTransform(),
                                           depth_camera))
     builder.Connect(scene_graph.get_query_output_port(), sensor.query_object_input_port())

@@ -12,6 +12,20 @@ import numpy as np
 from drake_crack.skeleton import KEY_BRANCH, KEY_END, SkeletonGraph, skeleton_graph, thin
 
 
+def _union_find(nodes) -> tuple[dict[int, int], Callable[[int], int]]:
+    """Sets of nodes: each node's parent (joining two sets: ``parent[root(b)] = root(a)``) and
+    the function giving a node's set (its root)."""
+    parent = {n: n for n in nodes}
+
+    def root(n: int) -> int:
+        while parent[n] != n:
+            parent[n] = parent[parent[n]]
+            n = parent[n]
+        return n
+
+    return parent, root
+
+
 def prune_spurs(skeleton: np.ndarray, edge_length: Callable[[np.ndarray], float],
                 min_length: float, max_rounds: int = 5) -> tuple[np.ndarray, SkeletonGraph]:
     """Removes spurs — edges from an end point to a branch point — shorter than ``min_length``
@@ -41,14 +55,7 @@ def merge_close_branch_points(graph: SkeletonGraph, edge_length: Callable[[np.nd
     """Contracts edges shorter than ``min_length`` between two branch points into one branch
     point. Thinning turns a crossing (an X) into two branch points joined by a few pixels; an
     inspector sees one crossing."""
-    parent = {n: n for n in graph.nodes}
-
-    def root(n: int) -> int:
-        while parent[n] != n:
-            parent[n] = parent[parent[n]]
-            n = parent[n]
-        return n
-
+    parent, root = _union_find(graph.nodes)
     short = set()
     for i, (a, b) in enumerate(graph.edge_nodes):
         if (a != b and graph.node_kind[a] == KEY_BRANCH and graph.node_kind[b] == KEY_BRANCH
@@ -102,14 +109,7 @@ def find_joins(graph: SkeletonGraph, p_img: np.ndarray, max_gap_m: float, max_an
     of the fragment), and the gap not crossing the part's edge (``crosses_edge(p_a_W,
     p_b_W)``). Closest pairs first; each end joins once, and joins never close a loop.
     ``p_img`` (H, W, 3) holds the world point of every skeleton pixel."""
-    component = {n: n for n in graph.nodes}
-
-    def root(n: int) -> int:
-        while component[n] != n:
-            component[n] = component[component[n]]
-            n = component[n]
-        return n
-
+    component, root = _union_find(graph.nodes)
     for a, b in graph.edge_nodes:
         component[root(b)] = root(a)
     ends = []
