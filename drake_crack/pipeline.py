@@ -105,8 +105,6 @@ def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
         builder.Connect(tactile.get_output_port(), view.GetInputPort("tactile_results"))
         builder.Connect(station.GetOutputPort("gelsight.X_EC_believed"),
                         view.GetInputPort("X_EC"))
-        builder.Connect(sequencer.GetOutputPort("done"), view.GetInputPort("done"))
-        builder.Connect(reconstructor.get_output_port(), view.GetInputPort("tactile_report"))
     builder.ExportOutput(segmenter.GetOutputPort("segmentation"), "segmentation")
     builder.ExportOutput(planner.GetOutputPort("contact_plan"), "contact_plan")
     builder.ExportOutput(sequencer.GetOutputPort("touch_log"), "touch_log")

@@ -165,18 +165,17 @@ def test_meshcat_shows_the_plan_the_touches_and_at_the_end_the_verdicts():
     view = InspectionView(meshcat, X_WC0.translation(), 0.25)
     context = view.CreateDefaultContext()
     for name, value in [("contact_plan", plan), ("touch_log", TouchLog(log.records[:2])),
-                        ("tactile_results", results), ("X_EC", GELSIGHT.X_GC),
-                        ("tactile_report", report)]:
+                        ("tactile_results", results), ("X_EC", GELSIGHT.X_GC)]:
         view.GetInputPort(name).FixValue(context, AbstractValue.Make(value))
-    view.GetInputPort("done").FixValue(context, [0.0])
     view.ForcedPublish(context)
     assert all(meshcat.HasPath(f"{ROOT}/contacts/{k}") for k in range(3))
     assert meshcat.HasPath(f"{ROOT}/edges/0/seen") and meshcat.HasPath(f"{ROOT}/felt/1")
     assert not meshcat.HasPath(f"{ROOT}/felt/2") and not meshcat.HasPath(f"{ROOT}/edges/0/verdict")
     view.GetInputPort("touch_log").FixValue(context, AbstractValue.Make(log))
-    view.GetInputPort("done").FixValue(context, [1.0])
     view.ForcedPublish(context)
-    assert meshcat.HasPath(f"{ROOT}/felt/2") and meshcat.HasPath(f"{ROOT}/edges/0/verdict")
+    assert meshcat.HasPath(f"{ROOT}/felt/2") and not meshcat.HasPath(f"{ROOT}/edges/0/verdict")
+    view.draw_verdicts(plan, report, 1.0)
+    assert meshcat.HasPath(f"{ROOT}/edges/0/verdict")
 
 
 def test_a_branched_crack_over_two_true_cracks_matches_both():

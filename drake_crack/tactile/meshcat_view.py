@@ -1,11 +1,12 @@
 """The inspection drawn in Meshcat, not only the robot: the view framed on the structure, the
 planned contacts' footprints and the visual edges once planned; as each touch is segmented, its
 footprint turns green (it felt a crack) or red (flat) and the crack points it felt appear; when
-the inspection is done, every judged edge in its verdict's colour (kept green, rejected red) —
-live, and in the run's recording (``meshcat.html``: what is drawn during the run is hidden until
-the time it was drawn). Each touch is drawn from its own mask (``reconstruct_touch``, before the
-report's filters), so the view costs one reconstruction per touch; the report itself is read
-once, at the end.
+the inspection is done, every judged edge in its verdict's colour (kept green, rejected red,
+``draw_verdicts``, called once the Diagram has stopped) — live, and in the run's recording
+(``meshcat.html``: what is drawn during the run is hidden until the time it was drawn). Each
+touch is drawn from its own mask (``reconstruct_touch``, before the report's filters), so the
+view costs one reconstruction per touch inside the loop; the report, which reconstructs every
+touch again, is never evaluated there (a streaming arm would see the Diagram stall).
 
 A visualiser, like Drake's ``MeshcatVisualizer``: it keeps what it has drawn in the system
 itself, not in the Context, and never feeds back into the Diagram.
@@ -44,9 +45,8 @@ VIEW_OFFSET_M = (0.0, -0.22, 0.26)
 
 class InspectionView(LeafSystem):
     """Inputs ``contact_plan`` (ContactPlan), ``touch_log`` (TouchLog), ``tactile_results``
-    (TactileResults), ``X_EC`` (RigidTransform, the webcam on the flange as calibrated),
-    ``done`` (1: the sequencer has finished) and ``tactile_report`` (TactileReport); draws them
-    under ``/inspection`` every ``period_s``. ``p_W_structure``: the structure's centre (world,
+    (TactileResults) and ``X_EC`` (RigidTransform, the webcam on the flange as calibrated);
+    draws them under ``/inspection`` every ``period_s``. ``p_W_structure``: the structure's centre (world,
     m), which the view is framed on."""
 
     def __init__(self, meshcat: Meshcat, p_W_structure: np.ndarray, period_s: float,
@@ -61,15 +61,11 @@ class InspectionView(LeafSystem):
                                                          AbstractValue.Make(TactileResults()))
         self._X_EC_in = self.DeclareAbstractInputPort("X_EC",
                                                       AbstractValue.Make(RigidTransform()))
-        self._done_in = self.DeclareVectorInputPort("done", 1)
-        self._report_in = self.DeclareAbstractInputPort("tactile_report",
-                                                        AbstractValue.Make(TactileReport()))
         target = np.asarray(p_W_structure, float)
         meshcat.SetCameraPose(target + np.asarray(VIEW_OFFSET_M), target)
         meshcat.Delete(ROOT)
         self._plan_time = None
         self._touches_drawn: set[int] = set()
-        self._verdicts_drawn = False
         self.DeclarePeriodicPublishEvent(period_s, 0.0, self._publish)
         self.DeclareForcedPublishEvent(self._publish)
 
@@ -120,7 +116,8 @@ class InspectionView(LeafSystem):
                 self._meshcat.SetObject(path, cloud, 0.0004, REAL)
                 self._show_from(path, time_s)
 
-    def _draw_verdicts(self, plan: ContactPlan, report: TactileReport, time_s: float) -> None:
+    def draw_verdicts(self, plan: ContactPlan, report: TactileReport, time_s: float) -> None:
+        """Every edge touch judged, in its verdict's colour, shown from ``time_s`` on."""
         for edge, verdict in report.verdicts.items():
             if verdict.touches and edge in plan.edges:
                 path = f"{ROOT}/edges/{edge}/verdict"
@@ -136,6 +133,3 @@ class InspectionView(LeafSystem):
             self._plan_time = plan.capture_time_s
             self._draw_plan(plan, time_s)
         self._draw_touches(plan, context, time_s)
-        if self._done_in.Eval(context)[0] > 0.5 and not self._verdicts_drawn:
-            self._verdicts_drawn = True
-            self._draw_verdicts(plan, self._report_in.Eval(context), time_s)
