@@ -6,8 +6,10 @@ Speed: the default station (s06) captures its 1280×720 depth ``--repeats`` time
 each, so every capture renders both IR imagers and matches them); the median is printed, and the
 share spent rendering. Fidelity, on the exactly ray-cast scenes of ``tests/stereo_scenes.py``:
 flat plate at 0.30 m (depth RMS, bias, disparity RMS unquantised against Intel's 0.08 px), 10°
-incline (normal error over the planner's 41-colour-px window), a 1.5 mm gap and a 20 mm slot at
-0.33 m (share of floor pixels measured to within 1 mm of the floor). The station's s06 capture
+incline (normal error over the planner's 41-colour-px window, also with SGBM's own subpixel
+alone), 10 and 30 mm steps (transition width, invalid pixels beside the edge against the
+geometric shadow), a 1.5 mm gap and a 20 mm slot at 0.33 m (share of floor pixels measured to
+within 1 mm of the floor). The station's s06 capture
 against the exact render: median error on the flat top, share of crack-floor pixels seen. Prints
 JSON.
 """
@@ -57,6 +59,26 @@ def _speed(repeats: int) -> dict:
             "repeats": repeats}
 
 
+def _incline_errors(st: Stereo, band: slice) -> list[float]:
+    """Normal errors (deg) of plane fits over the planner's window (31 IR px) on a 10° incline."""
+    slope = np.tan(np.radians(10.0))
+    depth, _, _, _ = capture(Scene("incline", 0.33, slope=slope), st, seed=1)
+    K = st.ir_K()
+    u, v = np.meshgrid(np.arange(st.ir_width), np.arange(st.ir_height))
+    X, Y = (u - K[0, 2]) / K[0, 0] * depth, (v - K[1, 2]) / K[1, 1] * depth
+    normal = np.array([slope, 0.0, 1.0]) / np.hypot(slope, 1.0)
+    errors = []
+    for r in range(30, st.ir_height - 30, 31):
+        for c in range(band.start + 15, st.ir_width - 30, 31):
+            w = (slice(r - 15, r + 16), slice(c - 15, c + 16))
+            P = np.stack([X[w].ravel(), Y[w].ravel(), depth[w].ravel()], 1)
+            P = P[np.isfinite(P).all(1)]
+            coef, *_ = np.linalg.lstsq(np.c_[P[:, :2], np.ones(len(P))], P[:, 2], rcond=None)
+            n = np.array([-coef[0], -coef[1], 1.0])
+            errors.append(np.degrees(np.arccos(min(1.0, abs(n @ normal) / np.linalg.norm(n)))))
+    return errors
+
+
 def _fidelity() -> dict:
     st = Stereo()
     band = slice(st.min_disparity + st.num_disparities + st.block_size, -st.block_size)
@@ -73,23 +95,27 @@ def _fidelity() -> dict:
                            "disparity_rms_px_unquantised": round(float(np.sqrt(np.nanmean(
                                disparity_error ** 2))), 3),
                            "intel_subpixel_px": 0.08}}
-    slope = np.tan(np.radians(10.0))
-    depth, _, _, _ = capture(Scene("incline", 0.33, slope=slope), st, seed=1)
-    K = st.ir_K()
-    u, v = np.meshgrid(np.arange(st.ir_width), np.arange(st.ir_height))
-    X, Y = (u - K[0, 2]) / K[0, 0] * depth, (v - K[1, 2]) / K[1, 1] * depth
-    normal = np.array([slope, 0.0, 1.0]) / np.hypot(slope, 1.0)
-    errors = []
-    for r in range(30, st.ir_height - 30, 31):
-        for c in range(band.start + 15, st.ir_width - 30, 31):
-            w = (slice(r - 15, r + 16), slice(c - 15, c + 16))
-            P = np.stack([X[w].ravel(), Y[w].ravel(), depth[w].ravel()], 1)
-            P = P[np.isfinite(P).all(1)]
-            coef, *_ = np.linalg.lstsq(np.c_[P[:, :2], np.ones(len(P))], P[:, 2], rcond=None)
-            n = np.array([-coef[0], -coef[1], 1.0])
-            errors.append(np.degrees(np.arccos(min(1.0, abs(n @ normal) / np.linalg.norm(n)))))
-    out["incline_10deg_normal_error_deg"] = {"median": round(float(np.median(errors)), 2),
-                                             "p90": round(float(np.percentile(errors, 90)), 2)}
+    for name, model in (("incline_10deg_normal_error_deg", st),
+                        ("incline_10deg_normal_error_deg_sgbm_subpixel_only",
+                         dataclasses.replace(st, refine_iterations=0, depth_unit_m=1e-6))):
+        errors = _incline_errors(model, band)
+        out[name] = {"median": round(float(np.median(errors)), 2),
+                     "p90": round(float(np.percentile(errors, 90)), 2)}
+    for name, up_m in (("step_10mm", 0.01), ("step_30mm", 0.03)):
+        depth, truth, _, _ = capture(Scene("step", 0.33, step_up_m=up_m), st, seed=3)
+        x = world_x(truth, st)
+        smear, lost = [], []
+        for r in range(st.ir_height // 2 - 60, st.ir_height // 2 + 60):
+            edge = int(np.argmax(x[r] >= 0.0))
+            d = depth[r, edge - 4 * st.block_size: edge + 4 * st.block_size]
+            low = np.where(np.abs(d - 0.33) < 0.001)[0]
+            high = np.where(np.abs(d - (0.33 - up_m)) < 0.001)[0]
+            smear.append(high.min() - low.max() - 1 if len(low) and len(high) else -1)
+            lost.append(int(np.isnan(depth[r, edge - 3 * st.block_size: edge + 1]).sum()))
+        out[name] = {"transition_px_median": float(np.median(smear)),
+                     "invalid_px_median": float(np.median(lost)),
+                     "shadow_px_geometric": round(st.ir_focal_px * st.baseline_m * (
+                         1 / (0.33 - up_m) - 1 / 0.33), 1)}
     for name, scene, margin in (
             ("gap_1.5mm", Scene("slot", 0.33, step_x_m=0.003, slot_width_m=0.0015,
                                 slot_depth_m=0.01), None),

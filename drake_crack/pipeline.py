@@ -83,9 +83,11 @@ def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
     builder.Connect(planner.GetOutputPort("contact_plan"), targets.get_input_port())
     sequencer, _ = AddTouchController(builder, station, scenario, run_dir)
     builder.Connect(targets.get_output_port(), sequencer.GetInputPort("targets"))
+    # A real (or emulated) arm streams from this loop: its frames are segmented off the loop.
     tactile = builder.AddNamedSystem("tactile_crack_segmenter", TactileCrackSegmenter(
         TactileSegmentation(tactile_weights), scenario.arm.control_period_s,
-        (GELSIGHT.image_height_px, GELSIGHT.image_width_px, 3)))
+        (GELSIGHT.image_height_px, GELSIGHT.image_width_px, 3),
+        background=not scenario.arm.simulated))
     builder.Connect(sequencer.GetOutputPort("touch_log"), tactile.get_input_port())
     reconstructor = builder.AddNamedSystem("tactile_reconstructor",
                                            TactileReconstructor())

@@ -500,7 +500,8 @@ class CracksConfig:
     """The cracks an inspection reports (``cracks.json``, ``drake_crack.tactile.cracks``).
 
     Width is profiled every ``profile_step_mm`` of centreline from the tactile centreline points
-    within ``association_mm`` of the visual chain (from the visual mask where no touch reached).
+    within ``association_mm`` of the visual chain (from the visual mask where no touch reached;
+    3 mm: the hand-eye error, ~2 mm at the part, plus half a wide crack).
     A real crack is compared with the tolerable width of its ``exposure`` in
     ``tolerable_width_mm`` (defaults: ACI 224R-01 Table 4.1 — dry air or protective membrane
     0.41 mm; humidity, moist air, soil 0.30; de-icing chemicals 0.18; seawater and spray,
@@ -511,7 +512,7 @@ class CracksConfig:
         "dry_air": 0.41, "humidity": 0.30, "de_icing_chemicals": 0.18, "seawater": 0.15,
         "water_retaining": 0.10})
     profile_step_mm: float = 1.0
-    association_mm: float = 1.5
+    association_mm: float = 3.0
 
 
 @dataclass

@@ -2,6 +2,7 @@
 hand-made touches of a straight gap of known width (exact tactile masks: noise off)."""
 
 import json
+import time
 
 import numpy as np
 import pytest
@@ -33,11 +34,12 @@ def _gap_mask(width_m: float) -> np.ndarray:
                            (GELSIGHT.image_height_px, GELSIGHT.image_width_px)).copy()
 
 
-def _inspection(width_m: float, felt: bool, length_m: float = 0.03):
-    """A plan of one edge along the gap, three touches 11 mm apart on it, their masks (the
-    gap's, or empty: a painted fake), and the report the reconstructor makes of them."""
+def _inspection(width_m: float, felt: bool, length_m: float = 0.03, chain_offset_m: float = 0.0):
+    """A plan of one edge along the gap (``chain_offset_m`` to its side: the camera's calibration
+    error), three touches 11 mm apart on it, their masks (the gap's, or empty: a painted fake),
+    and the report the reconstructor makes of them."""
     n = int(length_m / CHAIN_STEP_M)
-    chain_W = np.array([X_WC0.multiply([x, 0.0, GELSIGHT.Z_c_m])
+    chain_W = np.array([X_WC0.multiply([x, chain_offset_m, GELSIGHT.Z_c_m])
                         for x in np.linspace(-length_m / 2, length_m / 2, n)])
     pixels = np.column_stack([np.full(n, 5), 10 + np.arange(n)])
     skeleton = np.zeros((12, n + 20), bool)
@@ -80,6 +82,15 @@ def test_the_width_profile_of_a_known_gap_is_within_0_03_mm(width_m):
     assert len(tactile) >= 29
     assert np.abs(tactile - 1e3 * width_m).max() <= 0.03
     assert crack.max_width_mm == pytest.approx(1e3 * width_m, abs=0.03)
+    assert crack.length_mm == pytest.approx(30.0, abs=0.3)
+
+
+def test_the_centreline_follows_the_touches_not_the_cameras_calibration_error():
+    plan, log, report, _ = _inspection(0.0015, felt=True, chain_offset_m=0.0015)
+    (crack,) = _find(plan, log, report)
+    p_C = X_WC0.inverse().multiply(np.array([w.p_W for w in crack.samples]).T).T
+    assert np.abs(p_C[:, 1]).max() <= 1e-4          # on the gap, 1.5 mm off the visual chain
+    assert np.abs(crack.widths_mm(TACTILE) - 1.5).max() <= 0.03
     assert crack.length_mm == pytest.approx(30.0, abs=0.3)
 
 
@@ -215,3 +226,34 @@ def test_the_report_crops_camera_pictures_inlines_jpeg_and_keeps_full_pngs(tmp_p
     assert "noise.camera.color_sigma" in text and "exceeds 0.3 mm (humidity)" in text
     full = sorted((tmp_path / "report_files").glob("*.png"))
     assert len(full) == 2 and cv2.imread(str(full[0])).shape == pictures["camera"].shape
+
+
+def test_background_segmentation_lands_every_frame_in_the_state():
+    """An arm streaming from the loop: frames are segmented off it, and every captured frame's
+    result reaches the state, the same as in the foreground."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+
+    from drake_crack.tactile.segmenter import TactileCrackSegmenter, TactileSegmentation
+
+    _, log, _, _ = _inspection(0.001, felt=True)
+    image = np.full((GELSIGHT.image_height_px, GELSIGHT.image_width_px, 3), 128, np.uint8)
+    records = tuple(r.__class__(**{**r.__dict__, "image": image}) for r in log.records)
+    segmentation = TactileSegmentation()
+    results = {}
+    for background in (False, True):
+        system = TactileCrackSegmenter(segmentation, 0.01, image.shape, background=background)
+        context = system.CreateDefaultContext()
+        system.GetInputPort("touch_log").FixValue(context, AbstractValue.Make(TouchLog(records)))
+        simulator = Simulator(system, context)
+        simulator.Initialize()
+        port = system.GetOutputPort("tactile_results")
+        for step in range(1, 400):
+            simulator.AdvanceTo(0.01 * step)
+            if len(port.Eval(context).results) == 3 and not system.busy():
+                break
+            time.sleep(0.01)
+        results[background] = port.Eval(context).results
+    assert [r.index for r in results[True]] == [0, 1, 2]
+    for a, b in zip(results[False], results[True]):
+        assert np.array_equal(a.mask, b.mask)

@@ -100,6 +100,10 @@ def pixel_scores(mask: np.ndarray, labels) -> dict:
             "iou": round(pixel_metrics.iou(mask, labels.real), 4)}
 
 
+# How often the end of a run looks for frames still being segmented (simulated s).
+SEGMENTATION_POLL_S = 0.05
+
+
 @contextlib.contextmanager
 def _control_loop():
     """While the Diagram streams to an arm, its event loop is the arm's control loop, and a long
@@ -124,10 +128,13 @@ def _simulate_until_done(diagram, context, n_targets_of, limit_s: float, label: 
     touch log. As fast as it can, on a real arm too: the arm port paces itself to the arm
     (``hw_ur5_rtde.system``), and a Simulator pacing to real time would burst after a stall.
     Initialisation (the capture, the visual inference, the networks' warm-up) comes first; with
-    ``streams_to_an_arm`` the rest runs as a control loop (``_control_loop``)."""
+    ``streams_to_an_arm`` it and the rest run as a control loop (``_control_loop``)."""
     simulator = Simulator(diagram, context)
-    simulator.Initialize()
     with _control_loop() if streams_to_an_arm else contextlib.nullcontext():
+        # Initialised inside the control loop's settings: the networks' warm-up must run on the
+        # thread count the loop uses (a first inference after a change of thread count builds
+        # its kernels again: 0.4 s on busy cores, a stall).
+        simulator.Initialize()
         return _advance_until_done(simulator, diagram, context, n_targets_of, limit_s, label)
 
 
@@ -143,6 +150,14 @@ def _advance_until_done(simulator, diagram, context, n_targets_of, limit_s: floa
             bar.n = len(diagram.GetOutputPort("touch_log").Eval(context).records)
             bar.refresh()
         simulator.AdvanceTo(context.get_time() + SETTLE_S)
+        # Frames still being segmented off the loop (an arm streaming) land in the results.
+        segmenter = (diagram.GetSubsystemByName("tactile_crack_segmenter")
+                     if diagram.HasSubsystemNamed("tactile_crack_segmenter") else None)
+        while segmenter is not None and segmenter.busy():
+            if context.get_time() > limit_s:
+                raise RuntimeError(f"{label}: tactile frames still being segmented after "
+                                   f"{limit_s:g} simulated seconds")
+            simulator.AdvanceTo(context.get_time() + SEGMENTATION_POLL_S)
     return time.perf_counter() - start
 
 

@@ -7,7 +7,9 @@ made there. Its verdict: ``real`` when a touch on it felt a crack on an edge the
 evidence is the touches that felt it and the touches that found it flat.
 
 Centreline and width, per edge, every ``profile_step_mm`` of its length: where touches reached,
-the mean position and the median width (``reconstruct_touch``: twice the distance from the
+the visual chain moved by the median offset of the tactile centreline points in that step (the
+chain carries the camera's calibration error, the touches do not; steps no touch reached take
+the offset interpolated from their neighbours) and the median width (``reconstruct_touch``: twice the distance from the
 tactile mask's skeleton to its boundary, through the pinhole model of the pressed gel, less half
 a gel pixel — see ``SKELETON_DISTANCE_BIAS_PX``) of the tactile centreline points within
 ``association_mm`` of the visual chain in that step; elsewhere the visual chain's point and the
@@ -139,33 +141,39 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
     s_chain = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(smooth, axis=0), axis=1))])
     step = config.profile_step_mm / 1e3
     bins = max(int(np.ceil(s_dense[-1] / step)), 1)
-    s_tactile = np.zeros(0)
+    which = np.zeros(0, int)
+    offsets = np.zeros((0, 3))
     if len(tactile_W):
         distance, nearest = cKDTree(dense).query(tactile_W)
         # Points past the chain's ends are the view's overhang, not more of this chain.
         near = ((distance <= config.association_mm / 1e3) & (nearest > 0)
                 & (nearest < len(dense) - 1))
-        tactile_W, tactile_width_m = tactile_W[near], tactile_width_m[near]
-        s_tactile = s_dense[nearest[near]]
-    which = np.minimum((s_tactile / step).astype(int), bins - 1)
-    samples = []
+        tactile_width_m = tactile_width_m[near]
+        offsets = tactile_W[near] - dense[nearest[near]]
+        which = np.minimum((s_dense[nearest[near]] / step).astype(int), bins - 1)
+    s_mid = np.minimum((np.arange(bins) + 0.5) * step, s_dense[-1])
+    felt = np.array([(which == b).any() for b in range(bins)], bool)
+    # The touches' centreline is where the crack is; the chain carries the camera's calibration
+    # error. Each felt step's offset from the chain, interpolated across the steps not felt.
+    offset = np.zeros((bins, 3))
+    if felt.any():
+        measured = np.array([np.median(offsets[which == b], axis=0) for b in np.nonzero(felt)[0]])
+        for k in range(3):
+            offset[:, k] = np.interp(s_mid, s_mid[felt], measured[:, k])
+    centre = np.column_stack([np.interp(s_mid, s_dense, dense[:, k]) for k in range(3)]) + offset
+    centre = uniform_filter1d(centre, 3, axis=0, mode="nearest")
+    samples = [WidthSample(0.0, smooth[0] + offset[0],
+                           1e3 * (float(np.median(tactile_width_m[which == 0])) if felt[0] else
+                                  float(chain_width_m[0])), TACTILE if felt[0] else VISION)]
     for b in range(bins):
-        s_mid = min((b + 0.5) * step, s_dense[-1])
-        here = which == b
-        if here.any():
-            p = tactile_W[here].mean(axis=0)
-            width = float(np.median(tactile_width_m[here]))
-            source = TACTILE
+        if felt[b]:
+            width, source = float(np.median(tactile_width_m[which == b])), TACTILE
         else:
-            p = np.array([np.interp(s_mid, s_dense, dense[:, k]) for k in range(3)])
-            width = float(np.interp(s_mid, s_chain, chain_width_m))
-            source = VISION
-        samples.append(WidthSample(round(1e3 * s_mid, 3), p, 1e3 * width, source))
-    # The chain's ends, so the centreline's length runs end to end.
-    first, last = samples[0], samples[-1]
-    samples.insert(0, WidthSample(0.0, smooth[0], first.width_mm, first.source))
-    samples.append(WidthSample(round(1e3 * s_dense[-1], 3), smooth[-1], last.width_mm,
-                               last.source))
+            width, source = float(np.interp(s_mid[b], s_chain, chain_width_m)), VISION
+        samples.append(WidthSample(round(1e3 * s_mid[b], 3), centre[b], 1e3 * width, source))
+    # The chain's far end, so the centreline's length runs end to end.
+    samples.append(WidthSample(round(1e3 * s_dense[-1], 3), smooth[-1] + offset[-1],
+                               samples[-1].width_mm, samples[-1].source))
     return samples
 
 

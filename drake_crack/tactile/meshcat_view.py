@@ -3,10 +3,11 @@ planned contacts' footprints and the visual edges once planned; as each touch is
 footprint turns green (it felt a crack) or red (flat) and the crack points it felt appear; when
 the inspection is done, every judged edge in its verdict's colour (kept green, rejected red,
 ``draw_verdicts``, called once the Diagram has stopped) — live, and in the run's recording
-(``meshcat.html``: what is drawn during the run is hidden until the time it was drawn). Each
-touch is drawn from its own mask (``reconstruct_touch``, before the report's filters), so the
-view costs one reconstruction per touch inside the loop; the report, which reconstructs every
-touch again, is never evaluated there (a streaming arm would see the Diagram stall).
+(``meshcat.html``: what is drawn during the run is hidden until the time it was drawn). A
+touch's felt points are every ``FELT_POINT_STEP_PX``-th pixel of its own mask (before the
+report's filters) through the pressed-gel pinhole model — a few milliseconds, where a full
+reconstruction would stall a streaming arm on busy cores; the report, which reconstructs every
+touch again, is never evaluated inside the loop.
 
 A visualiser, like Drake's ``MeshcatVisualizer``: it keeps what it has drawn in the system
 itself, not in the Context, and never feeds back into the Diagram.
@@ -24,7 +25,7 @@ from pydrake.systems.framework import LeafSystem
 from drake_crack.motion.touch_log import TouchLog
 from drake_crack.planning.contacts import ContactPlan
 from drake_crack.station.gelsight import GELSIGHT
-from drake_crack.tactile.reconstruction import reconstruct_touch
+from drake_crack.tactile.reconstruction import pixels_to_webcam, press_depth_m
 from drake_crack.tactile.reconstructor import TactileReport
 from drake_crack.tactile.rejection import RejectionParams
 from drake_crack.tactile.segmenter import TactileResults
@@ -39,6 +40,8 @@ FLAT = Rgba(0.9, 0.0, 0.0, 0.45)
 # Lines a little above the surface so the part does not hide them (m).
 LIFT_M = 0.0005
 FOOTPRINT_THICKNESS_M = 0.0003
+# Every this many tactile pixels each way is a felt point drawn (the gel pixel is 22 µm).
+FELT_POINT_STEP_PX = 4
 # Where the view looks from, relative to the structure's centre (m): above and in front.
 VIEW_OFFSET_M = (0.0, -0.22, 0.26)
 
@@ -107,8 +110,11 @@ class InspectionView(LeafSystem):
                                                   FOOTPRINT_THICKNESS_M), FELT if felt else FLAT)
             if not felt:
                 continue
-            points = reconstruct_touch(result.mask, RigidTransform(record.X_WE), X_EC,
-                                       press_force_N=record.press_force_N).centreline_W
+            step = FELT_POINT_STEP_PX
+            pixels = np.argwhere(result.mask[::step, ::step]).astype(float) * step
+            X_WC = RigidTransform(record.X_WE) @ X_EC
+            points = X_WC.multiply(pixels_to_webcam(
+                pixels, depth_m=press_depth_m(record.press_force_N)).T).T
             if len(points):
                 cloud = PointCloud(len(points))
                 cloud.mutable_xyzs()[:] = (points + [0.0, 0.0, LIFT_M]).T

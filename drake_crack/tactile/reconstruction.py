@@ -336,7 +336,10 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
         empty = np.zeros((0, 3))
         return TouchReconstruction(empty, empty, np.zeros(0), empty, corners)
     boundary = np.argwhere(crack_boundary(mask)).astype(float)   # (row, col)
-    distance = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)[1:-1, 1:-1]
+    # Outside the view counts as crack here too: a crack crossing the view's border is not
+    # narrower there.
+    distance = cv2.distanceTransform(np.pad(mask, 1, constant_values=1).astype(np.uint8),
+                                     cv2.DIST_L2, 5)[1:-1, 1:-1]
     skeleton = skeletonize(mask)
     rows, cols = np.nonzero(skeleton)
     pixel_m = geometry.pixel_m * (1 - depth / geometry.Z_c_m)

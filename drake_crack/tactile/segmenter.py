@@ -7,6 +7,7 @@ touches it has not seen yet (each exactly once) and keeps the results in abstrac
 
 from __future__ import annotations
 
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -62,31 +63,60 @@ class TactileSegmentation:
 class TactileCrackSegmenter(LeafSystem):
     """``frame_shape``: the GelSight frame's (H, W, 3). The network runs once on a blank frame at
     initialisation: its first real frame would otherwise pay the first inference's set-up
-    (~0.3 s on two quiet cores, well over a second on busy ones) in the middle of a touch."""
+    (~0.3 s on two quiet cores, well over a second on busy ones) in the middle of a touch.
+
+    With ``background`` (an arm streaming from this Diagram's loop) each frame is segmented on a
+    worker thread and its result lands in the state at the first update after it is ready: one
+    inference takes 0.2–0.4 s on busy cores, longer than the stream may stall (0.4 s). The
+    frames in flight are kept in the system (like a driver's pending I/O), their results only
+    ever in the state; ``busy`` says whether any is in flight. Without it (simulation) each frame
+    is segmented in the update that first sees it, so results arrive at the same simulated time
+    on every run."""
 
     def __init__(self, segmentation: TactileSegmentation, period_s: float,
-                 frame_shape: tuple[int, int, int] = (480, 640, 3)):
+                 frame_shape: tuple[int, int, int] = (480, 640, 3), background: bool = False):
         super().__init__()
         self._segmentation = segmentation
         self._frame_shape = tuple(frame_shape)
+        self._worker = ThreadPoolExecutor(max_workers=1) if background else None
+        self._in_flight: dict[int, Future] = {}
         self._log = self.DeclareAbstractInputPort("touch_log", AbstractValue.Make(TouchLog()))
         self._state = self.DeclareAbstractState(AbstractValue.Make(TactileResults()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._warm_up)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
         self.DeclareStateOutputPort("tactile_results", self._state)
 
+    def busy(self) -> bool:
+        """Whether a frame is being segmented in the background."""
+        return bool(self._in_flight)
+
+    def _segment(self, index: int, image: np.ndarray) -> TactileResult:
+        mask = self._segmentation.segment(image)
+        mask.setflags(write=False)
+        return TactileResult(index, mask, float(mask.mean()))
+
     def _warm_up(self, context, state) -> None:
-        self._segmentation.segment(np.zeros(self._frame_shape, np.uint8))
+        blank = np.zeros(self._frame_shape, np.uint8)
+        if self._worker is None:
+            self._segmentation.segment(blank)
+        else:
+            # On the worker thread that will run the frames: its set-up is per thread.
+            self._worker.submit(self._segmentation.segment, blank).result()
 
     def _update(self, context, state) -> None:
         done: TactileResults = context.get_abstract_state(self._state).get_value()
         seen = {r.index for r in done.results}
-        new = []
+        new = [self._in_flight.pop(i).result() for i in sorted(self._in_flight)
+               if self._in_flight[i].done()]
+        seen |= {r.index for r in new}
         for record in self._log.Eval(context).records:
-            if record.captured and record.index not in seen:
-                mask = self._segmentation.segment(record.image)
-                mask.setflags(write=False)
-                new.append(TactileResult(record.index, mask, float(mask.mean())))
+            if not record.captured or record.index in seen or record.index in self._in_flight:
+                continue
+            if self._worker is None:
+                new.append(self._segment(record.index, record.image))
+            else:
+                self._in_flight[record.index] = self._worker.submit(
+                    self._segment, record.index, record.image)
         if new:
             state.get_mutable_abstract_state(self._state).set_value(
-                TactileResults(done.results + tuple(new)))
+                TactileResults(done.results + tuple(sorted(new, key=lambda r: r.index))))
