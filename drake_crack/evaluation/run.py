@@ -179,6 +179,7 @@ def run_active(scenario: Scenario, out: Path, meshcat: Meshcat, vision_weights,
                 # The Diagram has stopped ticking, however it ended: end the servo stream now
                 # rather than after the replay is published, when it would count as stalled.
                 arm_driver.stop()
+            diagram.GetSubsystemByName("touch_sequencer").flush_writes()
         if diagram.HasSubsystemNamed("inspection_view"):
             diagram.GetSubsystemByName("inspection_view").draw_verdicts(
                 plan_port.Eval(context), diagram.GetOutputPort("tactile_report").Eval(context),

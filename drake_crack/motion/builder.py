@@ -37,7 +37,8 @@ def AddTouchController(builder: DiagramBuilder, station: Diagram, scenario: Scen
     sequencer = builder.AddNamedSystem("touch_sequencer", TouchSequencer(
         q_home, X_WB, GELSIGHT.X_GF, scenario.motion, scenario.contact_detector, period,
         repeatability_m=arm.repeatability_m, seed=scenario.random_seed,
-        writer=TouchWriter(Path(run_dir) if run_dir is not None else None)))
+        writer=TouchWriter(Path(run_dir) if run_dir is not None else None,
+                           background=not scenario.arm.simulated)))
     source = builder.AddNamedSystem("trajectory_source", TrajectorySource(
         q_home, X_WB, GELSIGHT.X_GF, scenario.motion, period))
     detector = builder.AddNamedSystem("force_contact_detector", ForceContactDetector(

@@ -179,6 +179,10 @@ class TouchSequencer(LeafSystem):
     def _get(self, context) -> _State:
         return context.get_abstract_state(self._state).get_value()
 
+    def flush_writes(self) -> None:
+        """Waits until every touch record is on disk (the writer may write in the background)."""
+        self._writer.flush()
+
     def mode(self, context) -> str:
         """The state machine's mode in ``context`` (``prepare``, ``press``, ``dwell`` …)."""
         return self._get(context).mode

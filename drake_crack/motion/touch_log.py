@@ -4,6 +4,7 @@ happens (a crash mid-run keeps every captured touch)."""
 from __future__ import annotations
 
 import json
+from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -93,14 +94,36 @@ class TouchLog:
 @dataclass
 class TouchWriter:
     """Writes ``touches/touch_NNN.png`` (the tactile image), ``touches/touch_NNN.npz`` (poses,
-    joints, wrench, height map) and appends ``touches/manifest.jsonl`` per record."""
+    joints, wrench, height map) and appends ``touches/manifest.jsonl`` per record.
+
+    With ``background`` (an arm streaming from the Diagram's loop) the files are written in
+    order on a worker thread — compressing a touch takes ~0.2 s on busy cores, half the stream's
+    stall limit; ``flush`` waits for them, and the interpreter joins the worker before it exits
+    however the run ends, so nothing queued is lost."""
 
     run_dir: Path | None
     written: list[Path] = field(default_factory=list)
+    background: bool = False
+    _worker: ThreadPoolExecutor | None = field(default=None, repr=False)
+    _queued: list[Future] = field(default_factory=list, repr=False)
 
     def write(self, record: TouchRecord) -> None:
         if self.run_dir is None:
             return
+        if not self.background:
+            self._write_now(record)
+            return
+        if self._worker is None:
+            self._worker = ThreadPoolExecutor(max_workers=1)
+        self._queued.append(self._worker.submit(self._write_now, record))
+
+    def flush(self) -> None:
+        """Waits until every record handed in is on disk (re-raising a failed write)."""
+        queued, self._queued = self._queued, []
+        for future in queued:
+            future.result()
+
+    def _write_now(self, record: TouchRecord) -> None:
         folder = Path(self.run_dir) / "touches"
         folder.mkdir(parents=True, exist_ok=True)
         path = folder / f"touch_{record.index:03d}.npz"
