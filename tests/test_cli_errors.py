@@ -83,7 +83,8 @@ def test_unsafe_scenario_values_name_the_key(capsys, tmp_path):
                           "arm.streaming.max_tracking_error_rad"),
              "device": (base.replace(arm_line, arm_line + "  gelsight_device: rtsp://x/1\n"),
                         "arm.gelsight_device"),
-             "dropout": (base.replace("camera:\n", "camera:\n  depth_model: !Gaussian {edge_dropout: 1.5}\n"),
+             "dropout": (base.replace("camera:\n", "camera:\n  depth_model: "
+                                                    "!Gaussian {edge_dropout: 1.5}\n"),
                          "camera.depth_model.edge_dropout: must be in [0, 1]"),
              "seed": (base.replace("random_seed: 0", "random_seed: -4"), "random_seed"),
              "structure": (base.replace("spec: s06", "spec: nowhere/s99.yaml"),

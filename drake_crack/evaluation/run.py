@@ -8,8 +8,8 @@ The run folder: ``metrics.json``, ``report.html``, ``meshcat.html``, ``contact_p
 ``contact_plan.json`` (the plan the touches followed: contacts, edges, the part's outline),
 ``cracks.json`` and ``cracks.geojson`` (the active method's cracks: verdict, evidence,
 centreline, length, width profile, against the exposure's tolerable width —
-``drake_crack.tactile.cracks``), ``touches/`` (every tactile image and its manifest, written as captured; the passive scan's in
-``passive/touches/``), and ``status.json`` saying whether the run finished or where it stopped.
+``drake_crack.tactile.cracks``), ``touches/`` (every tactile image and its manifest, written as
+captured; the passive scan's in ``passive/touches/``), and ``status.json`` saying whether the run finished or where it stopped.
 """
 
 from __future__ import annotations

@@ -6,8 +6,8 @@ The arm is a joint-space PD servo with gravity compensation (the controller's se
 commands interpolated over one control period; the wrist wrench is the GelSight mount's reaction
 with the arm config's ``wrench_model`` errors; the camera's colour image carries sensor noise and
 its depth comes from the scenario's depth model (``!Stereo``: a D435's two IR imagers rendered and
-matched, ``stereo_depth``; ``!Gaussian``: the rendered depth plus noise); the GelSight's gel is probed by a depth camera inside the pad and rendered as its webcam
-would see it (``drake_crack.station.gelsight``, ``gelsight_image``).
+matched, ``stereo_depth``; ``!Gaussian``: the rendered depth plus noise); the GelSight's gel is
+probed by a depth camera inside the pad and rendered as its webcam would see it (``drake_crack.station.gelsight``, ``gelsight_image``).
 """
 
 from __future__ import annotations

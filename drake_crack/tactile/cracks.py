@@ -6,16 +6,16 @@ made there. Its verdict: ``real`` when a touch on it felt a crack on an edge the
 ``fake`` when every edge touched was rejected, ``unconfirmed`` when no touch reached it; the
 evidence is the touches that felt it and the touches that found it flat.
 
-Centreline and width, per edge, every ``profile_step_mm`` of its length: where touches reached,
-the visual chain moved by the median offset of the tactile centreline points in that step (the
-chain carries the camera's calibration error, the touches do not; steps no touch reached take
-the offset interpolated from their neighbours) and the median width (``reconstruct_touch``: twice the distance from the
-tactile mask's skeleton to its boundary, through the pinhole model of the pressed gel, less half
-a gel pixel — see ``SKELETON_DISTANCE_BIAS_PX``) of the tactile centreline points within
+Centreline and width, per edge, every ``profile_step_mm`` of its length: where touches reached, the
+visual chain moved by the median offset of the tactile centreline points in that step (the chain
+carries the camera's calibration error, the touches do not; steps no touch reached take the offset
+interpolated from their neighbours) and the median width (``reconstruct_touch``: twice the distance
+from the tactile mask's skeleton to its boundary, through the pinhole model of the pressed gel,
+less half a gel pixel — see ``SKELETON_DISTANCE_BIAS_PX``) of the tactile centreline points within
 ``association_mm`` of the visual chain in that step; elsewhere the visual chain's point and the
 visual mask's width there (twice its distance transform, less the same bias, times the pixel's
-footprint on the surface), marked ``vision``. Length is along that centreline. A crack's width
-is compared with the scenario's tolerable width for its exposure (ACI 224R-01 Table 4.1).
+footprint on the surface), marked ``vision``. Length is along that centreline. A crack's width is
+compared with the scenario's tolerable width for its exposure (ACI 224R-01 Table 4.1).
 
 Simplifications: a branched crack's edges are profiled one by one (a junction's width is each
 branch's); a chain's ends are where the visual mask ends. Pure functions.
@@ -206,12 +206,12 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
                 (crack.felt if fraction >= min_area_fraction else crack.flat).append(record.index)
         mine = np.isin(recon.centreline_touch, crack.felt) if crack.verdict == REAL else \
             np.zeros(len(recon.centreline_W), bool)
+        tactile_width = np.maximum(
+            recon.width_m[mine] - SKELETON_DISTANCE_BIAS_PX * GELSIGHT.pixel_m, 0.0)
         for e in edges:
             chain = plan.edges[e]
             widths = vision_widths_m(plan.edge_pixels[e], np.nan_to_num(chain), visual_mask, K,
                                      X_WC)
-            tactile_width = np.maximum(
-                recon.width_m[mine] - SKELETON_DISTANCE_BIAS_PX * GELSIGHT.pixel_m, 0.0)
             crack.profiles[e] = edge_profile(chain, widths, recon.centreline_W[mine],
                                              tactile_width, config)
         cracks.append(crack)

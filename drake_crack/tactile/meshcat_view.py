@@ -49,8 +49,8 @@ VIEW_OFFSET_M = (0.0, -0.22, 0.26)
 class InspectionView(LeafSystem):
     """Inputs ``contact_plan`` (ContactPlan), ``touch_log`` (TouchLog), ``tactile_results``
     (TactileResults) and ``X_EC`` (RigidTransform, the webcam on the flange as calibrated);
-    draws them under ``/inspection`` every ``period_s``. ``p_W_structure``: the structure's centre (world,
-    m), which the view is framed on."""
+    draws them under ``/inspection`` every ``period_s``. ``p_W_structure``: the structure's
+    centre (world, m), which the view is framed on."""
 
     def __init__(self, meshcat: Meshcat, p_W_structure: np.ndarray, period_s: float,
                  params: RejectionParams = RejectionParams()):
