@@ -33,6 +33,7 @@ motion:
   max_acceleration_rad_s2: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
   max_jerk_rad_s3: [5.0, 5.0, 5.0, 8.0, 8.0, 8.0]
   standoff_m: 0.003               # the guarded press starts this far above the planned surface
+  hop_clearance_m: 0.001          # ... or this far above the surface the last touch found
   press_speed_m_s: 0.006
   approach_speed_m_s: 0.05
   retract_speed_m_s: 0.05

@@ -47,11 +47,13 @@ planner:
   depth_inlier_mm: 2.0             # depth this far off a window's plane is another surface
   join_gap_mm: 4.0                 # fragments whose ends are this close ...
   join_angle_deg: 30.0             # ... and point at each other are one crack
+  join_offset_mm: 1.5              # ... or pass this close by each other's end
 motion:
   max_velocity_rad_s: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
   max_acceleration_rad_s2: [2.0, 2.0, 2.0, 3.0, 3.0, 3.0]
   max_jerk_rad_s3: [10.0, 10.0, 10.0, 15.0, 15.0, 15.0]
   standoff_m: 0.003               # the guarded press starts this far above the planned surface
+  hop_clearance_m: 0.001          # ... or this far above the surface the last touch found
   press_speed_m_s: 0.006
   approach_speed_m_s: 0.05
   retract_speed_m_s: 0.05

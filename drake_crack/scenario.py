@@ -385,8 +385,8 @@ class PlannerConfig:
     ``spur_prune_mm`` are pruned; branch points closer than ``branch_merge_mm`` are one crossing;
     isolated specks shorter than ``min_isolated_edge_mm`` are not touched. Fragments that continue
     one another — end points at most ``join_gap_mm`` apart, each fragment (its last
-    ``join_reach_mm``) pointing within ``join_angle_deg`` of the other's end, the gap on the part's
-    top face — are joined into one chain (a crack the mask threshold cut).
+    ``join_reach_mm``) pointing within ``join_angle_deg`` of the other's end or passing within
+    ``join_offset_mm`` of it, the gap on the part's top face — are joined into one chain (a crack the mask threshold cut).
 
     Depth is fitted over ``depth_window_px`` for positions and ``normal_window_px`` for the
     surface normal (about the sensor's view), windows doubling up to ``max_depth_window_px`` where
@@ -405,6 +405,7 @@ class PlannerConfig:
     join_gap_mm: float = 4.0
     join_angle_deg: float = 30.0
     join_reach_mm: float = 2.0
+    join_offset_mm: float = 1.5
     depth_window_px: int = 21
     normal_window_px: int = 41
     max_depth_window_px: int = 161
@@ -429,7 +430,9 @@ class MotionLimits:
     """Joint-space limits for the trajectory source (well inside the UR5's 180°/s) and the
     Cartesian motion of a touch (m, m/s, s): the guarded press starts ``standoff_m`` above the
     planned surface (the camera's depth is good to about a millimetre); moves between targets
-    farther apart than ``near_m`` go via ``transit_clearance_m`` above the surface. After a press
+    farther apart than ``near_m`` go via ``transit_clearance_m`` above the surface; a near target
+    after a press that found the surface is a hop: its press starts ``hop_clearance_m`` above
+    that surface's offset carried over (``drake_crack.motion.sequencer``). After a press
     latches, the GelSight frame is captured once the arm has stood still (every joint under
     ``rest_speed_rad_s``) for ``dwell_s`` — a servo that lags its targets is still pressing when
     they stop — or after ``settle_timeout_s`` at the latest."""
@@ -446,6 +449,7 @@ class MotionLimits:
     settle_timeout_s: float = 1.0
     transit_clearance_m: float = 0.03
     near_m: float = 0.025
+    hop_clearance_m: float = 0.001
     line_resume: LineRampConfig = field(default_factory=LineRampConfig)
 
 
@@ -593,6 +597,9 @@ def _check_motion(m: "MotionLimits") -> None:
     if not m.settle_timeout_s >= m.dwell_s:
         raise ScenarioError(f"motion.settle_timeout_s: must be at least dwell_s ({m.dwell_s}), "
                             f"got {m.settle_timeout_s}")
+    if not 0.0 < m.hop_clearance_m <= m.standoff_m:
+        raise ScenarioError(f"motion.hop_clearance_m: must be in (0, standoff_m = "
+                            f"{m.standoff_m}], got {m.hop_clearance_m}")
     if not m.transit_clearance_m > m.standoff_m:
         raise ScenarioError(f"motion.transit_clearance_m: must be above standoff_m "
                             f"({m.standoff_m}), got {m.transit_clearance_m}")

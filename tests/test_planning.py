@@ -1,3 +1,5 @@
+from dataclasses import replace
+
 import cv2
 import numpy as np
 import pytest
@@ -310,3 +312,15 @@ def test_fragments_are_not_joined_across_the_part_edge():
     assert on_top.joins == 1 and len(on_top.edges) == 1, on_top.message
     across = plan_with_edge_at(602)
     assert across.joins == 0, across.message
+
+
+def test_fragments_cut_askew_join_within_the_offset():
+    """A short gap cut slightly askew is mostly sideways (here 6 px along, 5 px across at
+    ~0.36 mm a pixel: 40° off the fragments' direction): joined when the ends pass within
+    ``join_offset_mm`` of each other's line, not by the angle alone."""
+    mask = draw([[[400, 356], [600, 356]], [[606, 361], [800, 361]]], width=3)
+    depth = plane_depth()
+    askew = plan_contacts(mask, depth, K, X_WC, replace(PARAMS, join_offset_mm=2.0))
+    assert askew.joins == 1 and len(askew.edges) == 1, askew.message
+    by_angle = plan_contacts(mask, depth, K, X_WC, replace(PARAMS, join_offset_mm=0.0))
+    assert by_angle.joins == 0 and len(by_angle.edges) == 2, by_angle.message

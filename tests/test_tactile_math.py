@@ -75,11 +75,9 @@ def test_flat_press_gives_a_flat_image_and_a_gap_shows_edges():
 
 
 def test_press_depth_correction_puts_the_reconstruction_on_the_pressed_surface():
-    from drake_crack.tactile.reconstruction import press_depth_m
-
     X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
     force = 6.0
-    depth = press_depth_m(force)
+    depth = GELSIGHT.press_depth_m(force)
     assert depth == pytest.approx(force / GELSIGHT.gel_stiffness_N_per_m)
     paper = reconstruct_touch(_gap_mask(0.002, 0.001, 0.0), X_WE, GELSIGHT.X_GC)
     ours = reconstruct_touch(_gap_mask(0.002, 0.001, 0.0), X_WE, GELSIGHT.X_GC,
@@ -88,7 +86,7 @@ def test_press_depth_correction_puts_the_reconstruction_on_the_pressed_surface()
     gel_z = (X_WE @ GELSIGHT.X_GC).translation()[2] - GELSIGHT.Z_c_m
     assert np.median(paper.centreline_W[:, 2]) == pytest.approx(gel_z, abs=1e-9)
     assert np.median(ours.centreline_W[:, 2]) == pytest.approx(gel_z + depth, abs=1e-9)
-    assert press_depth_m(-3.0) == 0.0
+    assert GELSIGHT.press_depth_m(-3.0) == 0.0
 
 
 def test_refined_mask_drops_only_the_rejected_edges_pixels():

@@ -39,6 +39,9 @@ def _run_touches(scenario, run_dir):
         TouchTarget(RigidTransform(DOWN, [1.4, 0.0, 0.05]), 2, label="out of reach"),
         _target(info, (0.03, -0.035), 3, "into nothing", planned_height_m=0.02),
         _target(info, (0.045, 0.03), 4, "obstacle", planned_height_m=-0.01),
+        # The camera's plan 1.5 mm too deep (the true surface higher), on two neighbours.
+        _target(info, (-0.045, 0.0), 5, "planned deep", planned_height_m=-0.0015),
+        _target(info, (-0.034, 0.0), 6, "planned deep, near", planned_height_m=-0.0015),
     ))
     diagram = MakeTouchDiagram(MakeStation(scenario), scenario, targets, run_dir=run_dir)
     context = diagram.CreateDefaultContext()
@@ -102,6 +105,27 @@ def test_near_touch_takes_less_than_two_and_a_half_robot_seconds(touch_run):
     near = records["flat, near the first"]
     assert near.robot_s <= 2.5
     assert near.wall_s > 0
+
+
+def test_a_near_touch_after_a_found_surface_hops_from_that_surface(touch_run):
+    """The second of two neighbours starts its press ``hop_clearance_m`` above the surface the
+    first found, carried over (here the plan's 1.5 mm error): no collision, a short press."""
+    records, _, _, _ = touch_run
+    for pair in (("flat", "flat, near the first"), ("planned deep", "planned deep, near")):
+        first, second = sorted((records[label] for label in pair), key=lambda r: r.index)
+        assert second.index == first.index + 1
+        assert not first.hopped and second.hopped
+        for r in (first, second):
+            assert r.reason == FORCE_THRESHOLD and r.captured and r.presses == 1
+            assert 3.0 <= r.true_press_force_N <= 12.0
+    deep = [records["planned deep"], records["planned deep, near"]]
+    for r in deep:
+        # The surface 1.5 mm above the plan (the repeatability and the gel model: ±0.3 mm).
+        assert r.surface_offset_m == pytest.approx(-0.0015, abs=0.0003)
+    # 1 mm at the press speed instead of 3 + 1.5 mm: the hop reaches contact sooner.
+    first, second = sorted(deep, key=lambda r: r.index)
+    assert second.t_contact_s - second.t_start_s < 0.95
+    assert np.isnan(records["out of reach"].surface_offset_m)
 
 
 def test_unreachable_target_is_skipped_with_its_reason(touch_run):

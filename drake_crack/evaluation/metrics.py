@@ -220,11 +220,28 @@ def _sampled(cracks, X_WS: RigidTransform) -> tuple[np.ndarray, np.ndarray, np.n
     return np.concatenate(points), np.concatenate(owner), np.concatenate(lengths)
 
 
+def _width_errors_mm(samples, truths, X_WS: RigidTransform) -> list[float]:
+    """The tactile width samples of one edge against the true crack the edge lies on (the one
+    most of its samples lie on: near a junction the nearest true crack may be the other branch,
+    whose width is not this edge's), where they lie on it."""
+    if not samples:
+        return []
+    p_S = to_structure_frame(np.array([w.p_W for w in samples]), X_WS)
+    which, _ = _on_truth(p_S, truths)
+    if not (which >= 0).any():
+        return []
+    tree, widths, _ = truths[int(np.bincount(which[which >= 0]).argmax())]
+    distance, nearest = tree.query(p_S[:, :2])
+    return [abs(w.width_mm - 1e3 * widths[k]) for w, d, k in zip(samples, distance, nearest)
+            if w.source == "tactile" and d <= CRACK_MATCH_M + widths[k] / 2]
+
+
 def crack_scores(cracks, gt: dict, X_WS: RigidTransform) -> dict:
     """The reported cracks (``drake_crack.tactile.cracks.Crack``) against the true ones: true
     cracks matched by the real verdicts' centrelines (overlap, see ``CRACK_MATCH_SHARE``) and
     missed, real verdicts lying on no true crack (spurious), true fakes covered by fake verdicts;
-    the width error (mm) of every tactile width sample against the true width where it lies, and
+    the width error (mm) of every tactile width sample against the true width where it lies
+    (``_width_errors_mm``), and
     the length error (%) of each matched true crack: the reported centreline lying on it against
     its length."""
     real_truths, fake_truths = _true_cracks(gt["real_cracks"]), _true_cracks(gt["fakes"])
@@ -238,12 +255,8 @@ def crack_scores(cracks, gt: dict, X_WS: RigidTransform) -> dict:
     fake_points, _, _ = _sampled(fake, X_WS)
     width_errors = []
     for crack in real:
-        samples = [w for w in crack.samples if w.source == "tactile"]
-        if samples:
-            p_S = to_structure_frame(np.array([w.p_W for w in samples]), X_WS)
-            which, width = _on_truth(p_S, real_truths)
-            width_errors += [abs(w.width_mm - 1e3 * t) for w, j, t in zip(samples, which, width)
-                             if j >= 0]
+        for samples in crack.profiles.values():
+            width_errors += _width_errors_mm(samples, real_truths, X_WS)
     length_errors = [100.0 * abs(float(lengths[on == j].sum()) - real_truths[j][2])
                      / real_truths[j][2] for j in matched]
 

@@ -7,7 +7,14 @@ targets) → ``tare`` (the ForceContactDetector averages the wrench at standstil
 ``press`` (a pad line along the normal at press speed until the detector latches) → ``dwell``
 (until the arm has stood still for ``motion.dwell_s``; the force cap still applies) → capture the
 GelSight frame → ``retract`` (a pad line back along the normal) → next target; at
-the end a joint goal home → ``done``. A capture whose frame shows no contact (the detector
+the end a joint goal home → ``done``. Between near targets the arm goes standoff to standoff
+without the transit height; and once a press has found the surface, the next near target is a
+*hop*: the pad lifts to ``motion.hop_clearance_m`` above the surface it found, and the next press
+starts that far above the next planned surface moved by the same offset (the camera's depth and
+calibration errors change little between neighbouring contacts: 0.1 mm median, 0.46 mm at most
+between neighbours on the seed-0 bench, against ~0.9 mm of offset), so the slow guarded press
+covers about a millimetre instead of the standoff and the camera's error. An offset larger than
+the standoff is not trusted (the next touch starts from the standoff). A capture whose frame shows no contact (the detector
 latched on force noise) ``backs off`` to the standoff and is pressed again from ``settle``, at
 most ``contact_detector.max_repress`` times; then the touch is recorded ``no_contact``.
 
@@ -37,6 +44,7 @@ from drake_crack.motion.trajectory_source import (Hold, JointGoal, LineRequest, 
                                                   MotionStatus)
 from drake_crack.scenario import ContactDetectorConfig, MotionLimits
 from drake_crack.station import ur5
+from drake_crack.station.gelsight import GELSIGHT
 
 WAIT, PREPARE, MOVE, SETTLE, TARE, LOWER, PRESSING, DWELL, BACKOFF, RETRACT, HOMING, DONE = (
     "wait", "prepare", "move", "settle", "tare", "lower", "press", "dwell", "backoff", "retract",
@@ -74,6 +82,9 @@ class _State:
     mode_start_s: float = 0.0
     request: object = Hold()
     lower_m: float = 0.0               # length of the lowering line of this touch
+    press_from_m: float = 0.0          # the press starts this far above the planned surface
+    hopped: bool = False               # ... at the hop's clearance (see the module)
+    surface_m: float = float("nan")    # the last touch's surface offset (TouchRecord's)
     first_pose: RigidTransform | None = None
     X_WF: RigidTransform | None = None # the pad pose this touch aims for (target or half-turn)
     press_id: int = 0
@@ -243,6 +254,8 @@ class TouchSequencer(LeafSystem):
         image = height = None
         wrench = np.array(self._wrench.Eval(context))
         press_force, fraction, true_force, still = 0.0, float("nan"), float("nan"), False
+        X_WE = self._measured_X_WE(q, index)
+        surface = float("nan")
         if capture:
             n = s.X_WF.rotation().matrix()[:, 2]
             # The dwell's mean: the arm stands still, so the estimate's lag has settled and its
@@ -250,6 +263,9 @@ class TouchSequencer(LeafSystem):
             press_force = (float(np.mean(s.dwell_force_N)) if s.dwell_force_N
                            else self._press_force(context, s))
             still = bool(s.dwell_force_N)
+            if reason != NO_CONTACT:
+                surface = (float(n @ ((X_WE @ self._X_EF).translation() - s.X_WF.translation()))
+                           - GELSIGHT.press_depth_m(press_force))
             fraction = self._contact_fraction(context)
             if self._true_wrench.HasValue(context):
                 true_force = -float(np.asarray(self._true_wrench.Eval(context))[3:] @ n)
@@ -263,13 +279,13 @@ class TouchSequencer(LeafSystem):
             reason=reason, force_N=s.force_N, t_start_s=s.touch_start_s,
             t_contact_s=s.contact_s, t_end_s=context.get_time(),
             wall_s=time.perf_counter() - s.touch_wall_start if s.touch_wall_start else 0.0,
-            q=q, X_WE=self._measured_X_WE(q, index).GetAsMatrix4(),
+            q=q, X_WE=X_WE.GetAsMatrix4(),
             X_WF_target=(s.X_WF if s.X_WF is not None else target.X_WF).GetAsMatrix4(),
             wrench_W=wrench, image=image, height_map=height, press_force_N=press_force,
             contact_fraction=fraction, presses=s.presses, true_press_force_N=true_force,
-            captured_still=still)
+            captured_still=still, surface_offset_m=surface, hopped=s.hopped)
         self._writer.write(record)
-        return replace(s, log=s.log.appended(record))
+        return replace(s, log=s.log.appended(record), surface_m=surface)
 
     def _press_force(self, context, s: _State) -> float:
         """The tared force along −n now (the surface pushing the pad back), N."""
@@ -313,14 +329,17 @@ class TouchSequencer(LeafSystem):
             X_WF = X_WF @ RigidTransform(RotationMatrix.MakeZRotation(np.pi))
         s = replace(s, X_WF=X_WF)
         far = self._is_far(X_here, target)
-        standoff = along(X_WF, -p.standoff_m)
-        first_pose = along(X_WF, -p.transit_clearance_m) if far else standoff
+        hop = not far and self._surface_known(s)
+        press_from = p.hop_clearance_m - s.surface_m if hop else p.standoff_m
+        start = along(X_WF, -press_from)
+        first_pose = along(X_WF, -p.transit_clearance_m) if far else start
         s = replace(s, touch_start_s=t, touch_wall_start=time.perf_counter(), force_N=0.0,
                     contact_s=0.0, reason="", presses=0, first_pose=first_pose,
-                    lower_m=p.transit_clearance_m - p.standoff_m if far else 0.0)
+                    press_from_m=press_from, hopped=hop,
+                    lower_m=p.transit_clearance_m - press_from if far else 0.0)
         # Every pose of the touch must be reachable before the arm moves at all.
         solutions, q = [], q_now
-        for X in (first_pose, standoff, along(X_WF, self._contact.travel_limit_m)):
+        for X in (first_pose, start, along(X_WF, self._contact.travel_limit_m)):
             result = flange_ik(X, self._X_EF, self._X_WB, q)
             if result.q is None:
                 return self._next_target(self._record(context, s, result.reason, False), t)
@@ -368,9 +387,13 @@ class TouchSequencer(LeafSystem):
             return self._start_press(context, s, t)
         return s
 
+    def _surface_known(self, s: _State) -> bool:
+        """The last touch found the surface within the standoff of where it was planned."""
+        return bool(abs(s.surface_m) <= self._motion_limits.standoff_m)
+
     def _start_press(self, context, s: _State, t: float) -> _State:
-        standoff = along(s.X_WF, -self._motion_limits.standoff_m)
-        line = PadLine(standoff, standoff.rotation().matrix()[:, 2], self._motion_limits.press_speed_m_s)
+        start = along(s.X_WF, -s.press_from_m)
+        line = PadLine(start, start.rotation().matrix()[:, 2], self._motion_limits.press_speed_m_s)
         return replace(s, mode=PRESSING, mode_start_s=t, presses=s.presses + 1, slowed=False,
                        request=self._request(s, LineRequest, line, np.inf))
 
@@ -422,13 +445,14 @@ class TouchSequencer(LeafSystem):
         return self._start_retract(context, self._record(context, s, NO_CONTACT, True), t)
 
     def _start_backoff(self, context, s: _State, t: float) -> _State:
-        """Back along the pad normal to this target's standoff, to tare and press again."""
+        """Back along the pad normal to where this touch's press started, to tare and press
+        again."""
         X = self._X_WF_of(self._q(context))
         n = s.X_WF.rotation().matrix()[:, 2]
         depth = float((X.translation() - s.X_WF.translation()) @ n)
         line = PadLine(X, -n, self._motion_limits.retract_speed_m_s)
         return replace(s, mode=BACKOFF, mode_start_s=t, request=self._request(
-            s, LineRequest, line, max(depth + self._motion_limits.standoff_m, 0.0)))
+            s, LineRequest, line, max(depth + s.press_from_m, 0.0)))
 
     def _on_backoff(self, context, s: _State, t: float) -> _State:
         status = self._motion_done(context, s)
@@ -439,8 +463,9 @@ class TouchSequencer(LeafSystem):
         return s
 
     def _start_retract(self, context, s: _State, t: float) -> _State:
-        """Back along the pad normal to this target's standoff — or to the transit height when
-        the next target is far, so the joint move cannot skim the surface."""
+        """Back along the pad normal: to the transit height when the next target is far, so the
+        joint move cannot skim the surface; to the hop's clearance above the surface this press
+        found when it found one; else to this target's standoff."""
         p = self._motion_limits
         X = self._X_WF_of(self._q(context))
         n = s.X_WF.rotation().matrix()[:, 2]
@@ -448,7 +473,8 @@ class TouchSequencer(LeafSystem):
         targets = self._targets.Eval(context).targets
         following = targets[s.order[s.step + 1]] if s.step + 1 < len(s.order) else None
         far = following is None or self._is_far(along(s.X_WF, -p.standoff_m), following)
-        height = p.transit_clearance_m if far else p.standoff_m
+        height = (p.transit_clearance_m if far else
+                  p.hop_clearance_m - s.surface_m if self._surface_known(s) else p.standoff_m)
         line = PadLine(X, -n, p.retract_speed_m_s)
         return replace(s, mode=RETRACT, mode_start_s=t,
                        request=self._request(s, LineRequest, line, max(depth + height, 0.0)))

@@ -23,7 +23,11 @@ class TouchRecord:
     ``presses``: how many presses it took (a frame showing no contact is pressed again);
     ``true_press_force_N``: the true force at the capture (simulation only, else NaN);
     ``captured_still``: the capture came after the arm stood still for the dwell, its force the
-    dwell's mean (else the settle timeout passed: one sample). A touch whose last press still
+    dwell's mean (else the settle timeout passed: one sample). ``surface_offset_m``: where the
+    press found the surface, along the target's normal from the planned surface (m, + deeper:
+    the measured pad face less the gel's indentation; NaN without a capture); ``hopped``: the
+    press started at the hop's clearance above the surface the previous touch found (the
+    sequencer's ``motion.hop_clearance_m``), not at the standoff. A touch whose last press still
     showed no contact keeps its frame but is not ``captured``: it is evidence of nothing."""
 
     index: int
@@ -47,6 +51,8 @@ class TouchRecord:
     presses: int = 0
     true_press_force_N: float = float("nan")
     captured_still: bool = False
+    surface_offset_m: float = float("nan")
+    hopped: bool = False
 
     @property
     def captured(self) -> bool:
@@ -68,7 +74,8 @@ class TouchRecord:
                 "press_force_N": round(self.press_force_N, 3),
                 "contact_fraction": _rounded(self.contact_fraction, 4), "presses": self.presses,
                 "true_press_force_N": _rounded(self.true_press_force_N, 3),
-                "captured_still": self.captured_still}
+                "captured_still": self.captured_still,
+                "surface_offset_m": _rounded(self.surface_offset_m, 6), "hopped": self.hopped}
 
 
 def _rounded(value: float, digits: int) -> float | None:
@@ -167,7 +174,9 @@ def load_touches(run_dir: str | Path) -> list[TouchRecord]:
             contact_fraction=_known(meta.get("contact_fraction")),
             presses=meta.get("presses", 0),
             true_press_force_N=_known(meta.get("true_press_force_N")),
-            captured_still=meta.get("captured_still", False)))
+            captured_still=meta.get("captured_still", False),
+            surface_offset_m=_known(meta.get("surface_offset_m")),
+            hopped=meta.get("hopped", False)))
     return records
 
 

@@ -168,7 +168,8 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
     outline_W = top_face_outline_W(mask, depth_m, K, X_WC, params)
     joins = find_joins(graph, p_img, params.join_gap_mm / 1e3, params.join_angle_deg,
                        params.join_reach_mm / 1e3,
-                       lambda a, b: segment_leaves_outline(a, b, outline_W))
+                       lambda a, b: segment_leaves_outline(a, b, outline_W),
+                       params.join_offset_mm / 1e3)
     if joins:
         skeleton, graph = _joined(skeleton, joins, p_img, lambda new: lift_pixels(
             new, depth_m, K, X_WC, exclude=mask, params=params).p_W)

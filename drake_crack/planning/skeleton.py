@@ -100,13 +100,30 @@ def _end_direction(pixels: np.ndarray, at_start: bool, p_img: np.ndarray,
     return direction / norm if norm > 0 else None
 
 
+def _continues(gap: np.ndarray, da: np.ndarray, db: np.ndarray, cos_max: float,
+               max_offset_m: float) -> bool:
+    """Whether fragments leaving their ends in directions ``da`` and ``db`` (unit) continue one
+    another across ``gap`` (from a's end to b's): each end ahead of the other, each end off the
+    other fragment's line by at most the larger of ``max_offset_m`` and what the angle (its
+    cosine ``cos_max``) allows over the gap — a short gap between fragments a mask cut slightly
+    askew is mostly sideways — and the directions within twice the angle of opposite (each may
+    be off the gap by the angle)."""
+    distance = float(np.linalg.norm(gap))
+    if distance == 0:
+        return True
+    if da @ -db < 2.0 * cos_max ** 2 - 1.0 or da @ gap < 0 or db @ -gap < 0:
+        return False
+    allowed = max(max_offset_m, distance * np.sqrt(1.0 - cos_max ** 2))
+    return all(np.linalg.norm(gap - (gap @ d) * d) <= allowed for d in (da, db))
+
+
 def find_joins(graph: SkeletonGraph, p_img: np.ndarray, max_gap_m: float, max_angle_deg: float,
-               reach_m: float, crosses_edge: Callable[[np.ndarray, np.ndarray], bool]
-               ) -> list[tuple[tuple[int, int], tuple[int, int]]]:
+               reach_m: float, crosses_edge: Callable[[np.ndarray, np.ndarray], bool],
+               max_offset_m: float = 0.0) -> list[tuple[tuple[int, int], tuple[int, int]]]:
     """Pairs of end points (pixels) whose fragments continue one another: the end points of two
     different skeleton components at most ``max_gap_m`` apart (world), each fragment leaving its
-    end within ``max_angle_deg`` of the direction to the other end (directions over ``reach_m``
-    of the fragment), and the gap not crossing the part's edge (``crosses_edge(p_a_W,
+    end (directions over ``reach_m`` of the fragment) towards the other's — within
+    ``max_angle_deg``, or passing within ``max_offset_m`` of it (``_continues``) — and the gap not crossing the part's edge (``crosses_edge(p_a_W,
     p_b_W)``). Closest pairs first; each end joins once, and joins never close a loop.
     ``p_img`` (H, W, 3) holds the world point of every skeleton pixel."""
     component, root = _union_find(graph.nodes)
@@ -132,7 +149,7 @@ def find_joins(graph: SkeletonGraph, p_img: np.ndarray, max_gap_m: float, max_an
             distance = float(np.linalg.norm(gap))
             if root(na) == root(nb) or distance > max_gap_m:
                 continue
-            if distance > 0 and (da @ gap / distance < cos_max or -(db @ gap) / distance < cos_max):
+            if not _continues(gap, da, db, cos_max, max_offset_m):
                 continue
             candidates.append((distance, na, nb, pa, pb))
     joins, used = [], set()

@@ -84,6 +84,12 @@ class GelSightGeometry:
         return (self.view_width_m + 2 * self.pad_margin_m,
                 self.view_height_m + 2 * self.pad_margin_m)
 
+    def press_depth_m(self, press_force_N: float) -> float:
+        """The gel's indentation for a press force, from its calibrated stiffness; never negative
+        and never more than the gel."""
+        return float(np.clip(press_force_N / self.gel_stiffness_N_per_m, 0.0,
+                             self.gel_thickness_m))
+
     @property
     def pixel_m(self) -> float:
         """The size of a webcam pixel on the undeformed gel plane (m)."""

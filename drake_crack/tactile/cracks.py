@@ -17,8 +17,10 @@ visual mask's width there (twice its distance transform, less the same bias, tim
 footprint on the surface), marked ``vision``. Length is along that centreline. A crack's width is
 compared with the scenario's tolerable width for its exposure (ACI 224R-01 Table 4.1).
 
-Simplifications: a branched crack's edges are profiled one by one (a junction's width is each
-branch's); a chain's ends are where the visual mask ends. Pure functions.
+A branched crack's edges are profiled one by one: each tactile point counts for the edge nearest
+it, and skeleton points at a junction of the tactile mask (``reconstruction.junction_points``)
+place the centreline but give no width — a step with only those takes the width of the measured
+steps beside it. Simplification: a chain's ends are where the visual mask ends. Pure functions.
 """
 
 from __future__ import annotations
@@ -44,6 +46,10 @@ CHAIN_SMOOTHING_PX = 3
 SKELETON_DISTANCE_BIAS_PX = 0.5
 # Steps of the dense resampling the tactile points are matched against (m).
 DENSE_STEP_M = 0.0001
+# A tactile centreline point runs along a chain when its direction is within this angle of the
+# chain's there: a spur of the tactile skeleton, or another branch crossing near a junction, does
+# not (their widths are the mask's corners and the other branch's).
+ALONG_CHAIN_DEG = 35.0
 
 
 @dataclass(frozen=True)
@@ -128,9 +134,13 @@ def vision_widths_m(pixels_rc: np.ndarray, points_W: np.ndarray, mask: np.ndarra
 
 
 def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.ndarray,
-                 tactile_width_m: np.ndarray, config: CracksConfig) -> list[WidthSample]:
+                 tactile_width_m: np.ndarray, config: CracksConfig,
+                 tactile_tangent_W: np.ndarray | None = None) -> list[WidthSample]:
     """The width samples of one edge: its visual chain (world points in order, with the visual
-    width at each) against the tactile centreline points near it (see the module)."""
+    width at each) against the tactile centreline points near it (see the module); a tactile
+    width of NaN is a point whose position counts and whose width does not (a junction's); with
+    ``tactile_tangent_W`` (the points' directions) only points running along the chain
+    (``ALONG_CHAIN_DEG``) count."""
     keep = np.isfinite(chain_W).all(axis=1)
     chain_W, chain_width_m = chain_W[keep], chain_width_m[keep]
     if len(chain_W) < 2:
@@ -148,11 +158,28 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
         # Points past the chain's ends are the view's overhang, not more of this chain.
         near = ((distance <= config.association_mm / 1e3) & (nearest > 0)
                 & (nearest < len(dense) - 1))
+        if tactile_tangent_W is not None:
+            chain_tangent = np.gradient(dense, axis=0)
+            chain_tangent /= np.maximum(np.linalg.norm(chain_tangent, axis=1, keepdims=True),
+                                        1e-12)
+            near &= (np.abs(np.sum(tactile_tangent_W * chain_tangent[nearest], axis=1))
+                     >= np.cos(np.radians(ALONG_CHAIN_DEG)))
         tactile_width_m = tactile_width_m[near]
         offsets = tactile_W[near] - dense[nearest[near]]
         which = np.minimum((s_dense[nearest[near]] / step).astype(int), bins - 1)
     s_mid = np.minimum((np.arange(bins) + 0.5) * step, s_dense[-1])
     felt = np.array([(which == b).any() for b in range(bins)], bool)
+    # A felt step whose every point is at a junction takes its width from the measured steps
+    # beside it along the chain.
+    measured = np.array([np.isfinite(tactile_width_m[which == b]).any() for b in range(bins)],
+                        bool)
+    tactile_width = np.full(bins, np.nan)
+    if measured.any():
+        tactile_width[measured] = [np.nanmedian(tactile_width_m[which == b])
+                                   for b in np.nonzero(measured)[0]]
+        tactile_width[felt & ~measured] = np.interp(s_mid[felt & ~measured], s_mid[measured],
+                                                    tactile_width[measured])
+    felt &= np.isfinite(tactile_width)
     # The touches' centreline is where the crack is; the chain carries the camera's calibration
     # error. Each felt step's offset from the chain, interpolated across the steps not felt.
     offset = np.zeros((bins, 3))
@@ -163,11 +190,11 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
     centre = np.column_stack([np.interp(s_mid, s_dense, dense[:, k]) for k in range(3)]) + offset
     centre = uniform_filter1d(centre, 3, axis=0, mode="nearest")
     samples = [WidthSample(0.0, smooth[0] + offset[0],
-                           1e3 * (float(np.median(tactile_width_m[which == 0])) if felt[0] else
-                                  float(chain_width_m[0])), TACTILE if felt[0] else VISION)]
+                           1e3 * float(tactile_width[0] if felt[0] else chain_width_m[0]),
+                           TACTILE if felt[0] else VISION)]
     for b in range(bins):
         if felt[b]:
-            width, source = float(np.median(tactile_width_m[which == b])), TACTILE
+            width, source = float(tactile_width[b]), TACTILE
         else:
             width, source = float(np.interp(s_mid[b], s_chain, chain_width_m)), VISION
         samples.append(WidthSample(round(1e3 * s_mid[b], 3), centre[b], 1e3 * width, source))
@@ -175,6 +202,17 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
     samples.append(WidthSample(round(1e3 * s_dense[-1], 3), smooth[-1] + offset[-1],
                                samples[-1].width_mm, samples[-1].source))
     return samples
+
+
+def _nearest_edge(points_W: np.ndarray, chains_W: list[np.ndarray]) -> np.ndarray:
+    """Per point, the index of the chain nearest it: near a junction a tactile point is its own
+    branch's, not every branch's within reach."""
+    distance = np.full((len(chains_W), len(points_W)), np.inf)
+    for k, chain in enumerate(chains_W):
+        chain = chain[np.isfinite(chain).all(axis=1)]
+        if len(points_W) and len(chain):
+            distance[k] = cKDTree(chain).query(points_W)[0]
+    return distance.argmin(axis=0) if len(points_W) else np.zeros(0, int)
 
 
 def _verdict(edges: list[int], verdicts: dict) -> str:
@@ -206,14 +244,18 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
                 (crack.felt if fraction >= min_area_fraction else crack.flat).append(record.index)
         mine = np.isin(recon.centreline_touch, crack.felt) if crack.verdict == REAL else \
             np.zeros(len(recon.centreline_W), bool)
-        tactile_width = np.maximum(
-            recon.width_m[mine] - SKELETON_DISTANCE_BIAS_PX * GELSIGHT.pixel_m, 0.0)
-        for e in edges:
+        tactile_W, tangent_W = recon.centreline_W[mine], recon.tangent_W[mine]
+        tactile_width = np.where(
+            recon.at_junction[mine], np.nan,
+            np.maximum(recon.width_m[mine] - SKELETON_DISTANCE_BIAS_PX * GELSIGHT.pixel_m, 0.0))
+        edge_of_point = _nearest_edge(tactile_W, [plan.edges[e] for e in edges])
+        for k, e in enumerate(edges):
             chain = plan.edges[e]
             widths = vision_widths_m(plan.edge_pixels[e], np.nan_to_num(chain), visual_mask, K,
                                      X_WC)
-            crack.profiles[e] = edge_profile(chain, widths, recon.centreline_W[mine],
-                                             tactile_width, config)
+            ours = edge_of_point == k
+            crack.profiles[e] = edge_profile(chain, widths, tactile_W[ours], tactile_width[ours],
+                                             config, tangent_W[ours])
         cracks.append(crack)
     return cracks
 

@@ -11,7 +11,9 @@ P_W = X_WE · X_EC · P_C.
 
 Per touch the mask gives its boundary (the crack outline; where the view's border cuts a crack,
 the cut is not outline) and its skeleton with the local width
-(twice the distance from the skeleton to the boundary, in gel-plane pixels of 14 mm / 640). All
+(twice the distance from the skeleton to the boundary, in gel-plane pixels of 14 mm / 640; points
+near a junction are marked, ``junction_points``, and each has its direction,
+``skeleton_tangents``). All
 touches are merged into world points; ``crack_polylines`` orders an edge's centreline points along
 the planned edge. A pad that hangs over the part's edge may show that edge as crack-like; given
 the visual edges the touch was sent to check (``near_W``), crack regions with no pixel within
@@ -53,6 +55,14 @@ HOUGH_RHO_PX = 2
 HOUGH_THETA_DEG = 1.0
 # A rim the crack mask runs along for this share of its length is a crack's wall.
 WALL_ALONG_SHARE = 0.5
+# Skeleton points within this many times a junction's inscribed radius of a branch point measure
+# the junction, not a branch: the circle there touches both branches' walls, and a branch's
+# skeleton sees the other branch's body for about the two half-widths.
+JUNCTION_REACH = 2.0
+# A skeleton point's direction is the principal axis of the skeleton pixels in a window this
+# many pixels each way (0.35 mm): long enough to see past a pixel staircase, short enough to
+# follow a crack's bends.
+TANGENT_WINDOW_PX = 8
 
 
 @dataclass
@@ -64,6 +74,10 @@ class TouchReconstruction:
     width_m: np.ndarray                # (M,) local width at each skeleton point
     region_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))   # crack pixels
     corners_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # the view's
+    at_junction: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))  # (M,) see
+    # ``junction_points``: their width is the junction's, not a branch's
+    tangent_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (M, 3) unit,
+    # the skeleton's direction at each point (``skeleton_tangents``; its sign is arbitrary)
 
 
 @dataclass
@@ -73,13 +87,8 @@ class Reconstruction:
     width_m: np.ndarray = field(default_factory=lambda: np.zeros(0))
     touches: int = 0
     centreline_touch: np.ndarray = field(default_factory=lambda: np.zeros(0, int))  # (M,) index
-
-
-def press_depth_m(press_force_N: float, geometry: GelSightGeometry = GELSIGHT) -> float:
-    """The gel's indentation for a press force, from its calibrated stiffness; never negative
-    and never more than the gel."""
-    return float(np.clip(press_force_N / geometry.gel_stiffness_N_per_m, 0.0,
-                         geometry.gel_thickness_m))
+    at_junction: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))      # (M,)
+    tangent_W: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))         # (M, 3)
 
 
 def pixels_to_webcam(pixels_rc: np.ndarray, geometry: GelSightGeometry = GELSIGHT,
@@ -239,7 +248,7 @@ def crack_regions(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
     empty: no test; ``lies_along_outline``)."""
     mask = np.asarray(mask, bool)
     X_WC = X_WE @ X_EC
-    depth = press_depth_m(press_force_N, geometry)
+    depth = geometry.press_depth_m(press_force_N)
     R, p = X_WC.rotation().matrix(), X_WC.translation()
     count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
     keep = np.zeros(count, bool)
@@ -314,6 +323,40 @@ def drop_contradicted_regions(masks: list[np.ndarray], X_WC: list[RigidTransform
     return out
 
 
+def junction_points(skeleton: np.ndarray, distance_px: np.ndarray) -> np.ndarray:
+    """The skeleton pixels near a branch point (a skeleton pixel with three or more skeleton
+    neighbours): within ``JUNCTION_REACH`` times the branch point's distance to the mask's
+    boundary (``distance_px``, the distance transform) of it."""
+    skeleton = np.asarray(skeleton, bool)
+    neighbours = cv2.filter2D(skeleton.astype(np.uint8), -1, np.ones((3, 3), np.uint8),
+                              borderType=cv2.BORDER_CONSTANT) - 1
+    near = np.zeros(skeleton.shape, np.uint8)
+    for r, c in np.argwhere(skeleton & (neighbours >= 3)):
+        cv2.circle(near, (int(c), int(r)), int(np.ceil(JUNCTION_REACH * distance_px[r, c])), 1,
+                   -1)
+    return skeleton & (near > 0)
+
+
+def skeleton_tangents(skeleton: np.ndarray, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+    """The unit direction (d_row, d_col) of the skeleton at its pixels ``rows, cols``: the
+    principal axis of the skeleton pixels within ``TANGENT_WINDOW_PX`` (box moments)."""
+    image = np.asarray(skeleton, np.float64)
+    r, c = np.mgrid[:image.shape[0], :image.shape[1]].astype(np.float64)
+    size = (2 * TANGENT_WINDOW_PX + 1,) * 2
+
+    def box(values):
+        return cv2.boxFilter(values, -1, size, normalize=False,
+                             borderType=cv2.BORDER_CONSTANT)[rows, cols]
+
+    n = np.maximum(box(image), 1.0)
+    mr, mc = box(image * r) / n, box(image * c) / n
+    crr = box(image * r * r) / n - mr ** 2
+    ccc = box(image * c * c) / n - mc ** 2
+    crc = box(image * r * c) / n - mr * mc
+    angle = 0.5 * np.arctan2(2.0 * crc, crr - ccc)
+    return np.column_stack([np.cos(angle), np.sin(angle)])
+
+
 def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
                       geometry: GelSightGeometry = GELSIGHT,
                       press_force_N: float = 0.0, near_W: np.ndarray | None = None,
@@ -325,7 +368,7 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
     mask = crack_regions(mask, X_WE, X_EC, geometry, press_force_N, near_W, association_m,
                          part_outline_W, edge_band_m, edge_parallel_deg)
     X_WC = X_WE @ X_EC
-    depth = press_depth_m(press_force_N, geometry)
+    depth = geometry.press_depth_m(press_force_N)
     R, p = X_WC.rotation().matrix(), X_WC.translation()
     to_world = lambda pc: pc @ R.T + p  # noqa: E731 - a two-line transform
     h, w = mask.shape
@@ -334,7 +377,8 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
                                         geometry, depth))
     if not mask.any():
         empty = np.zeros((0, 3))
-        return TouchReconstruction(empty, empty, np.zeros(0), empty, corners)
+        return TouchReconstruction(empty, empty, np.zeros(0), empty, corners, np.zeros(0, bool),
+                                   empty)
     boundary = np.argwhere(crack_boundary(mask)).astype(float)   # (row, col)
     # Outside the view counts as crack here too: a crack crossing the view's border is not
     # narrower there.
@@ -344,6 +388,10 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
     rows, cols = np.nonzero(skeleton)
     pixel_m = geometry.pixel_m * (1 - depth / geometry.Z_c_m)
     width = 2.0 * distance[rows, cols] * pixel_m
+    at_junction = junction_points(skeleton, distance)[rows, cols]
+    # (row, col) steps are (y, x) in the webcam frame (``pixels_to_webcam``).
+    tangent = skeleton_tangents(skeleton, rows, cols)
+    tangent_W = np.column_stack([tangent[:, 1], tangent[:, 0], np.zeros(len(rows))]) @ R.T
     # Every other crack pixel each way is plenty to paint camera pixels 16× larger.
     region = np.argwhere(mask[::2, ::2]).astype(float) * 2
     return TouchReconstruction(
@@ -351,7 +399,7 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
         centreline_W=to_world(pixels_to_webcam(np.column_stack([rows, cols]).astype(float),
                                                geometry, depth)),
         width_m=width, region_W=to_world(pixels_to_webcam(region, geometry, depth)),
-        corners_W=corners)
+        corners_W=corners, at_junction=at_junction, tangent_W=tangent_W)
 
 
 def merge(touches: list[TouchReconstruction], indices: list[int] | None = None
@@ -367,4 +415,6 @@ def merge(touches: list[TouchReconstruction], indices: list[int] | None = None
                           touches=len(touches),
                           centreline_touch=np.concatenate([
                               np.full(len(t.centreline_W), i, int)
-                              for t, i in zip(touches, indices)]))
+                              for t, i in zip(touches, indices)]),
+                          at_junction=np.concatenate([t.at_junction for t in touches]),
+                          tangent_W=np.concatenate([t.tangent_W for t in touches]))

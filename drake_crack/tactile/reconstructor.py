@@ -34,7 +34,7 @@ from drake_crack.planning.contacts import ContactPlan
 from drake_crack.station.gelsight import GELSIGHT
 from drake_crack.tactile.reconstruction import (Reconstruction, clip_beyond_edge, crack_regions,
                                                 drop_contradicted_regions, felt_part_edge,
-                                                merge, press_depth_m, reconstruct_touch)
+                                                merge, reconstruct_touch)
 from drake_crack.tactile.rejection import (EdgeVerdict, RejectionParams, edge_crack_fractions,
                                            judge_edges, refine_mask)
 from drake_crack.tactile.segmenter import TactileResult, TactileResults
@@ -105,7 +105,7 @@ def _confirmed(records, by_index: dict[int, TactileResult], X_EC: RigidTransform
     records = [r for r in records if r.index in by_index]
     masks = drop_contradicted_regions(
         [by_index[r.index].mask for r in records], [RigidTransform(r.X_WE) @ X_EC for r in records],
-        [press_depth_m(r.press_force_N) for r in records],
+        [GELSIGHT.press_depth_m(r.press_force_N) for r in records],
         margin_px=params.confirm_margin_px, tolerance_px=params.confirm_tolerance_px,
         covered_fraction=params.confirm_covered_fraction,
         felt_fraction=params.confirm_felt_fraction)
