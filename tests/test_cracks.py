@@ -257,3 +257,75 @@ def test_background_segmentation_lands_every_frame_in_the_state():
     assert [r.index for r in results[True]] == [0, 1, 2]
     for a, b in zip(results[False], results[True]):
         assert np.array_equal(a.mask, b.mask)
+
+
+def test_junction_points_are_those_near_a_branch_point():
+    """A T of a 100 px bar and a 30 px branch: the skeleton within twice the junction's
+    inscribed radius of its branch point is marked; the rest measures its own branch."""
+    import cv2
+    from skimage.morphology import skeletonize
+
+    from drake_crack.tactile.reconstruction import JUNCTION_REACH, junction_points
+
+    mask = np.zeros((480, 640), bool)
+    mask[190:290, :] = True                              # the bar, 100 px
+    mask[290:, 305:335] = True                           # the branch, 30 px, down from it
+    distance = cv2.distanceTransform(np.pad(mask, 1, constant_values=1).astype(np.uint8),
+                                     cv2.DIST_L2, 5)[1:-1, 1:-1]
+    skeleton = skeletonize(mask)
+    marked = junction_points(skeleton, distance)
+    rows, cols = np.nonzero(skeleton & ~marked)
+    branch = cols > 300
+    branch &= (cols < 340) & (rows > 300)
+    # The branch's own points measure 30 px (twice the distance: 29-31); none near the bar does.
+    assert branch.any()
+    assert np.all(np.abs(2 * distance[rows[branch], cols[branch]] - 30) <= 2)
+    marked_rows, marked_cols = np.nonzero(marked)
+    centre = np.array([240, 320])
+    reach = JUNCTION_REACH * distance[240, 320]
+    assert marked.any()
+    assert np.hypot(marked_rows - centre[0], marked_cols - centre[1]).max() <= reach + 2
+    # Along the bar far from the junction the width is the bar's.
+    far = (np.abs(rows - 240) < 3) & (np.abs(cols - 320) > reach + 5) & (cols > 60) & (cols < 580)
+    assert far.any() and np.all(np.abs(2 * distance[rows[far], cols[far]] - 100) <= 2)
+
+
+def test_a_crossing_branchs_points_do_not_widen_the_edge():
+    """Tactile centreline points of a 1.0 mm crack along the chain and of a 2.5 mm crack crossing
+    it at 15 mm: with the points' directions only the chain's own count (every step 1.0 mm);
+    without them the crossing's widths enter the steps it crosses."""
+    from drake_crack.tactile.cracks import edge_profile
+
+    chain = np.column_stack([np.linspace(0.0, 0.03, 84), np.zeros(84), np.zeros(84)])
+    along = np.column_stack([np.linspace(0.0, 0.03, 1500), np.zeros(1500), np.zeros(1500)])
+    across = np.column_stack([np.full(200, 0.015), np.linspace(-0.002, 0.002, 200),
+                              np.zeros(200)])
+    points = np.vstack([along, across])
+    widths = np.concatenate([np.full(len(along), 0.001), np.full(len(across), 0.0025)])
+    tangents = np.vstack([np.tile([1.0, 0, 0], (len(along), 1)),
+                          np.tile([0, 1.0, 0], (len(across), 1))])
+    config = CracksConfig()
+    with_directions = edge_profile(chain, np.full(84, 0.001), points, widths, config, tangents)
+    measured = np.array([w.width_mm for w in with_directions if w.source == TACTILE])
+    assert len(measured) >= 30 and np.abs(measured - 1.0).max() <= 1e-9
+    without = edge_profile(chain, np.full(84, 0.001), points, widths, config)
+    assert max(w.width_mm for w in without) > 1.5
+
+
+def test_a_branchs_widths_are_scored_against_its_own_true_crack_at_a_junction():
+    """A T of a 3 mm crack and a 0.5 mm branch: the branch's samples within reach of the wide
+    crack near the junction are scored against the branch (error 0), not the wide crack."""
+    from drake_crack.tactile.cracks import Crack, WidthSample
+
+    gt = {"real_cracks": [
+        {"centreline_m": [[-0.02, 0.0], [0.02, 0.0]], "widths_m": [0.003, 0.003]},
+        {"centreline_m": [[0.0, 0.0], [0.0, 0.03]], "widths_m": [0.0005, 0.0005]}],
+        "fakes": []}
+    wide = [WidthSample(1e3 * x, np.array([x, 0.0, 0.0]), 3.0, TACTILE)
+            for x in np.arange(-0.02, 0.0201, 0.001)]
+    branch = [WidthSample(1e3 * y, np.array([0.0, y, 0.0]), 0.5, TACTILE)
+              for y in np.arange(0.0005, 0.0301, 0.001)]
+    crack = Crack(id=0, verdict=REAL, edges=[0, 1], profiles={0: wide, 1: branch})
+    scores = crack_scores([crack], gt, RigidTransform())
+    assert (scores["matched"], scores["spurious"]) == (2, 0)
+    assert scores["width_error_mm"]["max"] <= 1e-9

@@ -74,3 +74,12 @@ def test_one_score_for_every_method():
     outline_only = score(MethodResult("active_tactile", line[:200], line, touches), GT,
                          RigidTransform())
     assert outline_only["points"] == 200 and outline_only["coverage"] == touched["coverage"]
+
+
+def test_ideal_touches_count_both_ends_and_the_spacing_between():
+    from drake_crack.evaluation.metrics import ideal_touches
+
+    gt = {"real_cracks": [{"centreline_m": [[0.0, 0.0], [0.03, 0.0], [0.03, 0.0125]]}],
+          "fakes": [{"centreline_m": [[0.0, 0.05], [0.01, 0.05]]}]}
+    # 42.5 mm at 11.2 mm: 4 steps + 1; 10 mm: 1 step + 1.
+    assert ideal_touches(gt, 0.0112) == 5 + 2

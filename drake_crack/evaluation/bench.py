@@ -61,10 +61,24 @@ def aggregate(runs: list[dict]) -> dict:
               for m in runs if "passive_tactile" in m["metrics"]["reconstruction"]]
     return {"table2": table2, "table3": table3, "edges": edges, "edges_paper_rule": edges_paper,
             "presses": _presses(runs), "cracks": _cracks(runs),
+            "touches_over_ideal": _touches_over_ideal(runs),
             "passive_over_active_robot_time": [round(r, 2) for r in ratios],
             "real_time_factor": _mean_sd([m["metrics"].get("timing", {}).get("active", {}).get(
                 "real_time_factor") for m in runs]),
             "wall_s_per_run": _mean_sd([m["metrics"]["wall_s"] for m in runs])}
+
+
+def _touches_over_ideal(runs: list[dict]) -> dict:
+    """Active touches against ``metrics.ideal_touches`` per run: median, max and the run at the
+    max."""
+    ratios = {f"{r['structure']}_{r['seed']}": r["metrics"]["touches"]["active"]
+              / r["metrics"]["touches"]["ideal"] for r in runs
+              if r["metrics"]["touches"].get("ideal")}
+    if not ratios:
+        return {}
+    worst = max(ratios, key=ratios.get)
+    return {"median": round(float(np.median(list(ratios.values()))), 3),
+            "max": round(ratios[worst], 3), "max_run": worst}
 
 
 def _cracks(runs: list[dict]) -> dict:
@@ -233,6 +247,10 @@ def markdown_tables(result: dict) -> str:
                      f"over {c['width_samples']} tactile samples" if width else "")
                   + (f"; length error mean {length['mean']:.1f} %, max {length['max']:.1f} %."
                      if length else ".")]
+    ideal = result.get("touches_over_ideal")
+    if ideal:
+        lines += ["", f"Active touches against the ideal Σ(⌈L/d⌉ + 1): median {ideal['median']}, "
+                      f"max {ideal['max']} ({ideal['max_run']})."]
     if result["passive_over_active_robot_time"]:
         lines += ["", f"Passive / active robot time: {result['passive_over_active_robot_time']}"]
     lines += ["", f"Simulator real-time factor of the active runs: "

@@ -71,6 +71,17 @@ def sample_polyline(points: np.ndarray, step: float = CENTRELINE_STEP_M) -> np.n
     return np.concatenate(out)
 
 
+def ideal_touches(gt: dict, spacing_m: float) -> int:
+    """The touches an ideal plan needs (issue 20's yardstick): over the true cracks and the
+    painted fakes, ⌈length / spacing⌉ + 1 each (both ends and the spacing rule between)."""
+    total = 0
+    for record in gt["real_cracks"] + gt["fakes"]:
+        line = np.asarray(record["centreline_m"], float)
+        length = float(np.linalg.norm(np.diff(line, axis=0), axis=1).sum())
+        total += int(np.ceil(length / spacing_m)) + 1
+    return total
+
+
 def coverage(points_S: np.ndarray, gt: dict, tolerance_m: float = COVERAGE_TOLERANCE_M) -> float:
     """Share of the real cracks' centreline length within ``tolerance_m`` (3-D) of a point."""
     samples = [sample_polyline(c["centreline_m"]) for c in gt["real_cracks"]]

@@ -40,6 +40,7 @@ from drake_crack.motion.builder import MakeTouchDiagram
 from drake_crack.motion.passive_scan import passive_targets
 from drake_crack.motion.touch_log import TouchLog, timing_summary
 from drake_crack.pipeline import MakeInspectionDiagram
+from drake_crack.planning.contacts import spacing_m
 from drake_crack.planning.picture import plan_overlay
 from drake_crack.scenario import Scenario, scenario_with
 from drake_crack.station.info import StationInfo, station_info
@@ -328,6 +329,7 @@ def _write_cracks(active: dict, info: StationInfo, gt: dict, scenario: Scenario,
         "cracks": records}, indent=1))
     (out / "cracks.geojson").write_text(json.dumps(cracks_geojson(records), indent=1))
     result["cracks"] = M.crack_scores(cracks, gt, info.X_WS)
+    result["touches"]["ideal"] = M.ideal_touches(gt, spacing_m(scenario.planner))
     pictures["cracks: reported centrelines and ids over the ground truth"] = crack_map(gt, records)
     for crack, record in zip(cracks, records):
         if crack.verdict == "real" and crack.samples:
