@@ -11,10 +11,11 @@ the end a joint goal home → ``done``. Between near targets the arm goes stando
 without the transit height; and once a press has found the surface, the next near target is a
 *hop*: the pad lifts to ``motion.hop_clearance_m`` above the surface it found, and the next press
 starts that far above the next planned surface moved by the same offset (the camera's depth and
-calibration errors change little between neighbouring contacts: 0.1 mm median, 0.46 mm at most
-between neighbours on the seed-0 bench, against ~0.9 mm of offset), so the slow guarded press
-covers about a millimetre instead of the standoff and the camera's error. An offset larger than
-the standoff is not trusted (the next touch starts from the standoff). A capture whose frame shows no contact (the detector
+calibration errors change little between neighbouring contacts: on six seed-0 bench runs the
+offset was 0.37–1.49 mm, its change between neighbours 0.09 mm median, 0.32 mm p95, 0.46 mm
+at most over 104 pairs), so the slow guarded press covers about a millimetre instead of the
+standoff and the camera's error. An offset larger than the standoff is not trusted (the next
+touch starts from the standoff). A capture whose frame shows no contact (the detector
 latched on force noise) ``backs off`` to the standoff and is pressed again from ``settle``, at
 most ``contact_detector.max_repress`` times; then the touch is recorded ``no_contact``.
 

@@ -18,9 +18,10 @@ footprint on the surface), marked ``vision``. Length is along that centreline. A
 compared with the scenario's tolerable width for its exposure (ACI 224R-01 Table 4.1).
 
 A branched crack's edges are profiled one by one: each tactile point counts for the edge nearest
-it, and skeleton points at a junction of the tactile mask (``reconstruction.junction_points``)
-place the centreline but give no width — a step with only those takes the width of the measured
-steps beside it. Simplification: a chain's ends are where the visual mask ends. Pure functions.
+it, skeleton points at a junction of the tactile mask (``reconstruction.junction_points``)
+place the centreline but give no width, and neither do the steps of a branch inside the planned
+skeleton's junction (``_junction_reach_m`` of a branch point) — such steps take the width of the
+nearest measured steps. Simplification: a chain's ends are where the visual mask ends. Pure functions.
 """
 
 from __future__ import annotations
@@ -34,7 +35,9 @@ from scipy.ndimage import uniform_filter1d
 from scipy.spatial import cKDTree
 
 from drake_crack.scenario import CracksConfig
+from drake_crack.skeleton import KEY_BRANCH
 from drake_crack.station.gelsight import GELSIGHT
+from drake_crack.tactile.reconstruction import JUNCTION_REACH
 
 REAL, FAKE, UNCONFIRMED = "real", "fake", "unconfirmed"
 TACTILE, VISION = "tactile", "vision"
@@ -135,12 +138,15 @@ def vision_widths_m(pixels_rc: np.ndarray, points_W: np.ndarray, mask: np.ndarra
 
 def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.ndarray,
                  tactile_width_m: np.ndarray, config: CracksConfig,
-                 tactile_tangent_W: np.ndarray | None = None) -> list[WidthSample]:
+                 tactile_tangent_W: np.ndarray | None = None,
+                 junction_m: tuple[float, float] = (0.0, 0.0)) -> list[WidthSample]:
     """The width samples of one edge: its visual chain (world points in order, with the visual
     width at each) against the tactile centreline points near it (see the module); a tactile
     width of NaN is a point whose position counts and whose width does not (a junction's); with
     ``tactile_tangent_W`` (the points' directions) only points running along the chain
-    (``ALONG_CHAIN_DEG``) count."""
+    (``ALONG_CHAIN_DEG``) count. ``junction_m``: how far from its start and from its end the
+    chain is inside a junction, where no step measures a width (it takes the nearest measured
+    step's)."""
     keep = np.isfinite(chain_W).all(axis=1)
     chain_W, chain_width_m = chain_W[keep], chain_width_m[keep]
     if len(chain_W) < 2:
@@ -171,8 +177,11 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
     felt = np.array([(which == b).any() for b in range(bins)], bool)
     # A felt step whose every point is at a junction takes its width from the measured steps
     # beside it along the chain.
-    measured = np.array([np.isfinite(tactile_width_m[which == b]).any() for b in range(bins)],
-                        bool)
+    # A step measures when most of its points do: the few left beside a junction's points are
+    # the mask's corners and spurs there.
+    measured = np.array([np.isfinite(tactile_width_m[which == b]).mean() >= 0.5
+                         if (which == b).any() else False for b in range(bins)], bool)
+    measured &= (s_mid >= junction_m[0]) & (s_mid <= s_dense[-1] - junction_m[1])
     tactile_width = np.full(bins, np.nan)
     if measured.any():
         tactile_width[measured] = [np.nanmedian(tactile_width_m[which == b])
@@ -215,6 +224,16 @@ def _nearest_edge(points_W: np.ndarray, chains_W: list[np.ndarray]) -> np.ndarra
     return distance.argmin(axis=0) if len(points_W) else np.zeros(0, int)
 
 
+def _junction_reach_m(tactile_width_m: np.ndarray, edge_of_point: np.ndarray,
+                      edges: int) -> float:
+    """How far along a branch from a junction the junction's body lies: ``JUNCTION_REACH``
+    times its inscribed radius, which is at least half the widest branch's width (each
+    branch's width the median of its tactile points')."""
+    medians = [np.nanmedian(tactile_width_m[edge_of_point == k]) for k in range(edges)
+               if np.isfinite(tactile_width_m[edge_of_point == k]).any()]
+    return JUNCTION_REACH * max(medians) / 2.0 if medians else 0.0
+
+
 def _verdict(edges: list[int], verdicts: dict) -> str:
     touched = [verdicts[e] for e in edges if e in verdicts and verdicts[e].touches > 0]
     if not touched:
@@ -232,6 +251,7 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
     count, labels = cv2.connectedComponents(plan.skeleton.astype(np.uint8), connectivity=8)
     component = {e: int(labels[tuple(pix[len(pix) // 2])]) for e, pix in plan.edge_pixels.items()}
     recon = report.reconstruction
+    branches = {tuple(map(int, p)) for p, kind in plan.key_points if kind == KEY_BRANCH}
     cracks = []
     for label in sorted(set(component.values())):
         edges = sorted(e for e, c in component.items() if c == label)
@@ -249,13 +269,17 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
             recon.at_junction[mine], np.nan,
             np.maximum(recon.width_m[mine] - SKELETON_DISTANCE_BIAS_PX * GELSIGHT.pixel_m, 0.0))
         edge_of_point = _nearest_edge(tactile_W, [plan.edges[e] for e in edges])
+        junction_m = _junction_reach_m(tactile_width, edge_of_point, len(edges))
         for k, e in enumerate(edges):
             chain = plan.edges[e]
             widths = vision_widths_m(plan.edge_pixels[e], np.nan_to_num(chain), visual_mask, K,
                                      X_WC)
             ours = edge_of_point == k
+            pixels = plan.edge_pixels[e]
+            at_branch = tuple(junction_m if tuple(map(int, pixels[i])) in branches else 0.0
+                              for i in (0, -1))
             crack.profiles[e] = edge_profile(chain, widths, tactile_W[ours], tactile_width[ours],
-                                             config, tangent_W[ours])
+                                             config, tangent_W[ours], at_branch)
         cracks.append(crack)
     return cracks
 
