@@ -12,6 +12,7 @@ from drake_crack.evaluation.metrics import crack_scores
 from drake_crack.motion.touch_log import TouchLog, TouchRecord
 from drake_crack.planning.contacts import Contact, ContactPlan
 from drake_crack.scenario import CracksConfig
+from drake_crack.skeleton import KEY_END
 from drake_crack.station.gelsight import GELSIGHT, webcam_K
 from drake_crack.tactile.cracks import (FAKE, REAL, TACTILE, crack_record, cracks_geojson,
                                         find_cracks, vision_widths_m)
@@ -34,10 +35,21 @@ def _gap_mask(width_m: float) -> np.ndarray:
                            (GELSIGHT.image_height_px, GELSIGHT.image_width_px)).copy()
 
 
-def _inspection(width_m: float, felt: bool, length_m: float = 0.03, chain_offset_m: float = 0.0):
+def _gap_mask_between(width_m: float, along_m: tuple[float, float], shift_m: float) -> np.ndarray:
+    """``_gap_mask`` only where the view of a touch ``shift_m`` along the gap sees it between
+    ``along_m`` (from the view's centre at no shift, m)."""
+    K = webcam_K()
+    u = np.arange(GELSIGHT.image_width_px)[None, :]
+    along = shift_m + (u - K[0, 2]) / K[0, 0] * GELSIGHT.Z_c_m
+    return _gap_mask(width_m) & (along >= along_m[0]) & (along <= along_m[1])
+
+
+def _inspection(width_m: float, felt: bool, length_m: float = 0.03, chain_offset_m: float = 0.0,
+                gap_along_m: tuple[float, float] | None = None, ends: bool = False):
     """A plan of one edge along the gap (``chain_offset_m`` to its side: the camera's calibration
-    error), three touches 11 mm apart on it, their masks (the gap's, or empty: a painted fake),
-    and the report the reconstructor makes of them."""
+    error; with ``ends`` its ends are the crack's, key points of the plan), three touches 11 mm
+    apart on it, their masks (the gap's — through every view, or only between ``gap_along_m`` —
+    or empty: a painted fake), and the report the reconstructor makes of them."""
     n = int(length_m / CHAIN_STEP_M)
     chain_W = np.array([X_WC0.multiply([x, chain_offset_m, GELSIGHT.Z_c_m])
                         for x in np.linspace(-length_m / 2, length_m / 2, n)])
@@ -49,7 +61,9 @@ def _inspection(width_m: float, felt: bool, length_m: float = 0.03, chain_offset
                         edges=(0,), pixel_rc=(5, 10 + int((s + length_m / 2) / CHAIN_STEP_M)),
                         kind="interior") for s in shifts]
     plan = ContactPlan(contacts=contacts, edges={0: chain_W}, edge_pixels={0: pixels},
-                       skeleton=skeleton)
+                       skeleton=skeleton, key_points=[(tuple(pixels[0]), KEY_END),
+                                                      (tuple(pixels[-1]), KEY_END)] if ends
+                       else [])
     records = []
     for k, s in enumerate(shifts):
         X_WE = RigidTransform(s * ALONG_W) @ X_WE0
@@ -58,8 +72,11 @@ def _inspection(width_m: float, felt: bool, length_m: float = 0.03, chain_offset
             force_N=6.0, t_start_s=0, t_contact_s=0, t_end_s=0, wall_s=0, q=np.zeros(6),
             X_WE=X_WE.GetAsMatrix4(), X_WF_target=X_WE.GetAsMatrix4(), wrench_W=np.zeros(6),
             image=np.zeros((2, 2, 3), np.uint8), press_force_N=0.0))
-    mask = _gap_mask(width_m) if felt else np.zeros_like(_gap_mask(width_m))
-    results = TactileResults(tuple(TactileResult(k, mask, float(mask.mean())) for k in range(3)))
+    masks = [(_gap_mask(width_m) if gap_along_m is None else
+              _gap_mask_between(width_m, gap_along_m, s)) if felt else
+             np.zeros_like(_gap_mask(width_m)) for s in shifts]
+    results = TactileResults(tuple(TactileResult(k, m, float(m.mean()))
+                                   for k, m in enumerate(masks)))
     log = TouchLog(tuple(records))
     report = make_report(plan, log, results, GELSIGHT.X_GC, None)
     return plan, log, report, chain_W
@@ -83,6 +100,25 @@ def test_the_width_profile_of_a_known_gap_is_within_0_03_mm(width_m):
     assert np.abs(tactile - 1e3 * width_m).max() <= 0.03
     assert crack.max_width_mm == pytest.approx(1e3 * width_m, abs=0.03)
     assert crack.length_mm == pytest.approx(30.0, abs=0.3)
+
+
+def test_a_crack_goes_on_past_the_visual_chain_as_far_as_the_touches_felt_it():
+    """The camera saw 20 mm of a 30 mm gap (a crack's thin ends are what a mask loses): the
+    touches, whose views reach 7 mm past the chain, carry it on to the gap's ends; where the
+    gap ends with the chain, it is not carried on."""
+    plan, log, report, _ = _inspection(0.0008, felt=True, length_m=0.02,
+                                       gap_along_m=(-0.015, 0.015), ends=True)
+    (crack,) = _find(plan, log, report)
+    # A mask's skeleton stops up to half a width (0.4 mm) short of a square end.
+    assert crack.length_mm == pytest.approx(30.0 - 0.8, abs=0.5)
+    p_C = X_WC0.inverse().multiply(np.array([w.p_W for w in crack.samples]).T).T
+    assert p_C[:, 0].min() == pytest.approx(-0.015 + 0.0004, abs=5e-4)
+    assert p_C[:, 0].max() == pytest.approx(0.015 - 0.0004, abs=5e-4)
+    assert np.abs(crack.widths_mm(TACTILE) - 0.8).max() <= 0.03
+    plan, log, report, _ = _inspection(0.0008, felt=True, length_m=0.02,
+                                       gap_along_m=(-0.01, 0.01), ends=True)
+    (crack,) = _find(plan, log, report)
+    assert crack.length_mm == pytest.approx(20.0, abs=0.5)
 
 
 def test_the_centreline_follows_the_touches_not_the_cameras_calibration_error():

@@ -21,7 +21,9 @@ A branched crack's edges are profiled one by one: each tactile point counts for 
 it, skeleton points at a junction of the tactile mask (``reconstruction.junction_points``)
 place the centreline but give no width, and neither do the steps of a branch inside the planned
 skeleton's junction (``_junction_reach_m`` of a branch point) — such steps take the width of the
-nearest measured steps. Simplification: a chain's ends are where the visual mask ends. Pure functions.
+nearest measured steps. Where a chain ends (a crack's end, not a junction) and the touches
+felt the crack go on past it — the visual mask often loses a crack's thin end — the crack is
+carried on as far as they felt it (``_extension``). Pure functions.
 """
 
 from __future__ import annotations
@@ -35,7 +37,7 @@ from scipy.ndimage import uniform_filter1d
 from scipy.spatial import cKDTree
 
 from drake_crack.scenario import CracksConfig
-from drake_crack.skeleton import KEY_BRANCH
+from drake_crack.skeleton import KEY_BRANCH, KEY_END
 from drake_crack.station.gelsight import GELSIGHT
 from drake_crack.tactile.reconstruction import JUNCTION_REACH
 
@@ -47,6 +49,11 @@ CHAIN_SMOOTHING_PX = 3
 # Twice a skeleton pixel's distance to the nearest pixel outside a band of w pixels is w + 1
 # (w odd: the skeleton is the middle pixel) or w (w even): half a pixel too wide on average.
 SKELETON_DISTANCE_BIAS_PX = 0.5
+# Past a chain's end the crack is followed along the chain's direction over its last this many
+# metres, for as long as the tactile centreline goes on without a gap of EXTENSION_GAP_M (its
+# points lie a gel pixel, 22 µm, apart).
+EXTENSION_DIRECTION_M = 0.002
+EXTENSION_GAP_M = 0.0005
 # Steps of the dense resampling the tactile points are matched against (m).
 DENSE_STEP_M = 0.0001
 # A tactile centreline point runs along a chain when its direction is within this angle of the
@@ -139,16 +146,19 @@ def vision_widths_m(pixels_rc: np.ndarray, points_W: np.ndarray, mask: np.ndarra
 def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.ndarray,
                  tactile_width_m: np.ndarray, config: CracksConfig,
                  tactile_tangent_W: np.ndarray | None = None,
-                 junction_m: tuple[float, float] = (0.0, 0.0)) -> list[WidthSample]:
+                 junction_m: tuple[float, float] = (0.0, 0.0),
+                 extend: tuple[bool, bool] = (False, False)) -> list[WidthSample]:
     """The width samples of one edge: its visual chain (world points in order, with the visual
     width at each) against the tactile centreline points near it (see the module); a tactile
     width of NaN is a point whose position counts and whose width does not (a junction's); with
     ``tactile_tangent_W`` (the points' directions) only points running along the chain
     (``ALONG_CHAIN_DEG``) count. ``junction_m``: how far from its start and from its end the
     chain is inside a junction, where no step measures a width (it takes the nearest measured
-    step's)."""
+    step's). ``extend``: whether the chain's start / end is a crack's end, to be carried on as
+    far as the touches felt the crack go on past it (``_extension``)."""
     keep = np.isfinite(chain_W).all(axis=1)
     chain_W, chain_width_m = chain_W[keep], chain_width_m[keep]
+    every_width_m = tactile_width_m
     if len(chain_W) < 2:
         return []
     smooth = uniform_filter1d(chain_W, 2 * CHAIN_SMOOTHING_PX + 1, axis=0, mode="nearest")
@@ -175,10 +185,9 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
         which = np.minimum((s_dense[nearest[near]] / step).astype(int), bins - 1)
     s_mid = np.minimum((np.arange(bins) + 0.5) * step, s_dense[-1])
     felt = np.array([(which == b).any() for b in range(bins)], bool)
-    # A felt step whose every point is at a junction takes its width from the measured steps
-    # beside it along the chain.
-    # A step measures when most of its points do: the few left beside a junction's points are
-    # the mask's corners and spurs there.
+    # A step measures when most of its points do (the few left beside a junction's points are
+    # the mask's corners and spurs there); a felt step that does not takes the width of the
+    # nearest measured steps along the chain.
     measured = np.array([np.isfinite(tactile_width_m[which == b]).mean() >= 0.5
                          if (which == b).any() else False for b in range(bins)], bool)
     measured &= (s_mid >= junction_m[0]) & (s_mid <= s_dense[-1] - junction_m[1])
@@ -210,7 +219,61 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
     # The chain's far end, so the centreline's length runs end to end.
     samples.append(WidthSample(round(1e3 * s_dense[-1], 3), smooth[-1] + offset[-1],
                                samples[-1].width_mm, samples[-1].source))
+    if tactile_tangent_W is not None and len(tactile_W):
+        back = min(int(EXTENSION_DIRECTION_M / DENSE_STEP_M), len(dense) - 1)
+        ends = [(samples[0].p_W, dense[0] - dense[back]) if extend[0] else None,
+                (samples[-1].p_W, dense[-1] - dense[-1 - back]) if extend[1] else None]
+        before, after = (_extension(end[0], end[1], tactile_W, every_width_m,
+                                    tactile_tangent_W, config) if end is not None else []
+                         for end in ends)
+        shift = 1e3 * before[-1][0] if before else 0.0
+        samples = ([WidthSample(round(shift - 1e3 * a, 3), p, 1e3 * w, TACTILE)
+                    for a, p, w in reversed(before)]
+                   + [WidthSample(round(w.s_mm + shift, 3), w.p_W, w.width_mm, w.source)
+                      for w in samples]
+                   + [WidthSample(round(shift + samples[-1].s_mm + 1e3 * a, 3), p, 1e3 * w,
+                                  TACTILE) for a, p, w in after])
     return samples
+
+
+def _extension(end_W: np.ndarray, outward_W: np.ndarray, points_W: np.ndarray,
+               widths_m: np.ndarray, tangents_W: np.ndarray, config: CracksConfig
+               ) -> list[tuple[float, np.ndarray, float]]:
+    """How the crack goes on past a chain's end (``end_W``, leaving along ``outward_W``) where
+    the touches felt it: the tactile centreline points ahead of the end, within
+    ``association_mm`` of its line and running along it, taken out from the end as long as
+    they follow on without a gap of ``EXTENSION_GAP_M``. Per ``profile_step_mm`` of it: the
+    distance out (m), the points' median position and width (m), and last the farthest point;
+    steps whose points are mostly junction points (NaN widths) take the last measured
+    width."""
+    t = outward_W / max(float(np.linalg.norm(outward_W)), 1e-12)
+    relative = points_W - end_W
+    along = relative @ t
+    lateral = np.linalg.norm(relative - along[:, None] * t, axis=1)
+    ahead = ((along > 0) & (lateral <= config.association_mm / 1e3)
+             & (np.abs(tangents_W @ t) >= np.cos(np.radians(ALONG_CHAIN_DEG))))
+    order = np.argsort(along[ahead])
+    distances = along[ahead][order]
+    gaps = np.diff(np.concatenate([[0.0], distances]))
+    reach = distances[:int(np.argmax(gaps > EXTENSION_GAP_M))] if (gaps > EXTENSION_GAP_M).any() \
+        else distances
+    if not len(reach):
+        return []
+    step = config.profile_step_mm / 1e3
+    chosen = np.nonzero(ahead)[0][order][:len(reach)]
+    which = (reach / step).astype(int)
+    out, width = [], float("nan")
+    for b in np.unique(which):
+        mine = chosen[which == b]
+        if np.isfinite(widths_m[mine]).mean() >= 0.5:
+            width = float(np.nanmedian(widths_m[mine]))
+        if np.isfinite(width):
+            out.append((float(np.median(reach[which == b])), np.median(points_W[mine], axis=0),
+                        width))
+    if out:
+        # The farthest point felt, so the crack's length runs to it.
+        out.append((float(reach[-1]), points_W[chosen[-1]], out[-1][2]))
+    return out
 
 
 def _nearest_edge(points_W: np.ndarray, chains_W: list[np.ndarray]) -> np.ndarray:
@@ -252,6 +315,7 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
     component = {e: int(labels[tuple(pix[len(pix) // 2])]) for e, pix in plan.edge_pixels.items()}
     recon = report.reconstruction
     branches = {tuple(map(int, p)) for p, kind in plan.key_points if kind == KEY_BRANCH}
+    crack_ends = {tuple(map(int, p)) for p, kind in plan.key_points if kind == KEY_END}
     cracks = []
     for label in sorted(set(component.values())):
         edges = sorted(e for e, c in component.items() if c == label)
@@ -278,8 +342,9 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
             pixels = plan.edge_pixels[e]
             at_branch = tuple(junction_m if tuple(map(int, pixels[i])) in branches else 0.0
                               for i in (0, -1))
+            at_end = tuple(tuple(map(int, pixels[i])) in crack_ends for i in (0, -1))
             crack.profiles[e] = edge_profile(chain, widths, tactile_W[ours], tactile_width[ours],
-                                             config, tangent_W[ours], at_branch)
+                                             config, tangent_W[ours], at_branch, at_end)
         cracks.append(crack)
     return cracks
 
