@@ -1,7 +1,7 @@
 # Set-up and the two entry points. `make demo` and `make test` each do all set-up on a fresh
 # machine: Debian's graphviz (for diagram pictures) when `dot` is missing, a virtual environment
-# in .venv, and the project with its dev extras (torch/torchvision pinned in pyproject.toml to the
-# pair that installs from this machine's disk).
+# in .venv, and the project with its dev and cluster (Ray) extras (torch/torchvision pinned in
+# pyproject.toml to the pair that installs from this machine's disk).
 
 PYTHON ?= python3
 VENV := .venv
@@ -18,7 +18,7 @@ $(STAMP): pyproject.toml
 	  $(SUDO) apt-get update -qq && $(SUDO) DEBIAN_FRONTEND=noninteractive apt-get install -y -qq graphviz >/dev/null; }
 	@[ -x $(BIN)/python ] || $(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install -q --upgrade pip
-	$(BIN)/python -m pip install -q -e '.[dev]'
+	$(BIN)/python -m pip install -q -e '.[dev,cluster]'
 	@touch $(STAMP)
 
 demo: setup

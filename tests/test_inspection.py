@@ -74,6 +74,19 @@ def test_run_folder_keeps_report_replay_and_every_touch(run):
     assert len(list((out / "touches").glob("touch_*.png"))) == result["touches"]["active"]
 
 
+def test_the_vision_method_captures_once_and_does_not_touch(run, tmp_path):
+    """``--method vision``: the same capture and scores as the active run's vision rows (the
+    capture at initialisation), no Diagram simulated — no touch records — and its wall time."""
+    active, out = run
+    spec = out.parent / "tiny.yaml"
+    result = run_inspection(structure=str(spec), method="vision", out_dir=tmp_path / "vision")
+    assert set(result["reconstruction"]) == {"vision"}
+    assert result["reconstruction"]["vision"] == active["reconstruction"]["vision"]
+    assert result["detection"]["vision"] == active["detection"]["vision"]
+    assert result["touches"] == {} and "timing" not in result and result["wall_s"] > 0
+    assert not (tmp_path / "vision" / "touches").exists()
+
+
 ROOT = Path(__file__).resolve().parents[1]
 EMULATED = ROOT / "diagrams" / "hardware_emulated.yaml"
 

@@ -2,13 +2,14 @@ import dataclasses
 
 import numpy as np
 import pytest
-from pydrake.math import RigidTransform
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from drake_crack.motion.contact_detector import (ARMED, FORCE_CAP, FORCE_THRESHOLD, GEL_CONTACT,
                                                  GUARDING, LATCHED, PRESS, TARING, TIMEOUT,
                                                  TRAVEL_LIMIT, DetectorCommand, DetectorLogic,
                                                  ContactDetectorConfig)
-from drake_crack.motion.ik import UNREACHABLE, ik_branches, singularity_margin, solve_ik
+from drake_crack.motion.ik import (UNREACHABLE, ik_branches, singularity_margin, solve_ik,
+                                   solve_ik_all_branches)
 from drake_crack.motion.trajectory import JointMove
 from drake_crack.scenario import MotionLimits
 from drake_crack.station.ur5 import X_0E
@@ -35,7 +36,35 @@ def test_solve_ik_picks_the_branch_nearest_the_current_joints():
     near = q + np.array([0.02, -0.01, 0.01, 0.02, -0.01, 0.03])
     result = solve_ik(X_0E(q), near)
     np.testing.assert_allclose(result.q, q, atol=1e-6)
-    assert result.branches >= 2
+    every = solve_ik_all_branches(X_0E(q), near)
+    np.testing.assert_allclose(every.q, q, atol=1e-6)
+    assert every.branches >= 2
+
+
+def test_the_nearby_branch_path_gives_the_joints_of_every_branch_compared():
+    """Lines of control ticks (0.4 mm, 0.1° a tick) from random configurations, and jumps: the
+    fast path's joints equal those of solving every branch, within 1e-9 rad."""
+    rng = np.random.default_rng(7)
+    fast = 0
+    for _ in range(60):
+        q = rng.uniform(-np.pi, np.pi, 6)
+        step = RigidTransform(RotationMatrix(RollPitchYaw(rng.normal(0, 0.002, 3))),
+                              rng.normal(0, 0.0004, 3))
+        X = X_0E(q)
+        for _ in range(20):
+            X = X @ step
+            result, every = solve_ik(X, q), solve_ik_all_branches(X, q)
+            assert (result.q is None) == (every.q is None) and result.reason == every.reason
+            if result.q is None:
+                break
+            np.testing.assert_allclose(result.q, every.q, rtol=0, atol=1e-9)
+            fast += result.branches == -1
+            q = result.q
+        far = X_0E(rng.uniform(-np.pi, np.pi, 6))            # a jump: another branch may win
+        result, every = solve_ik(far, q), solve_ik_all_branches(far, q)
+        if every.q is not None:
+            np.testing.assert_allclose(result.q, every.q, rtol=0, atol=1e-9)
+    assert fast > 600
 
 
 def test_out_of_reach_pose_is_unreachable_not_an_exception():

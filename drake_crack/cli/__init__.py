@@ -3,6 +3,9 @@
 from __future__ import annotations
 
 import argparse
+import importlib.util
+import json
+import os
 import signal
 import sys
 from pathlib import Path
@@ -80,15 +83,22 @@ def _make_dataset(args) -> int:
             raise InputError("--n: make-dataset vision needs the number of images")
         first_seed = FIRST_SEED if args.first_seed is None else args.first_seed
         out = make_vision_dataset(args.out, args.n, first_seed=first_seed,
-                                  scenario_path=args.scenario, workers=args.workers)
-        print(f"vision data set: {args.n} samples in {Path(out).resolve()}")
+                                  scenario_path=args.scenario, workers=_workers(args),
+                                  ray_address=args.ray_address)
+        summary = json.loads((Path(out) / "dataset.json").read_text())
+        print(f"vision data set: {summary['complete']} of {args.n} samples in "
+              f"{Path(out).resolve()}" + (f"; failed: {'; '.join(summary['failed'])}"
+                                          if summary["failed"] else ""))
     else:
         from drake_crack.tactile.dataset import TactileDatasetParams, make_tactile_dataset
 
         params = TactileDatasetParams() if args.n is None else TactileDatasetParams(
             structures=args.n)
-        out = make_tactile_dataset(args.out, params)
-        print(f"tactile data set in {Path(out).resolve()} (train/ and test/, split by structure)")
+        out = make_tactile_dataset(args.out, params, workers=_workers(args),
+                                   ray_address=args.ray_address)
+        failed = json.loads((Path(out) / "dataset.json").read_text())["failed"]
+        print(f"tactile data set in {Path(out).resolve()} (train/ and test/, split by structure)"
+              + (f"; failed: {failed}" if failed else ""))
     return 0
 
 
@@ -161,8 +171,10 @@ def _inspect(args) -> int:
     result = run_inspection(args.scenario, args.structure, args.method, args.seed, args.out,
                             args.meshcat, overwrite=args.overwrite)
     print(format_metrics(result))
-    print(f"run folder: {Path(args.out).resolve()} (metrics.json, reconstruction.npz, "
-          "report.html, meshcat.html, touches/)")
+    folder = Path(args.out).resolve()
+    files = sorted(p.name + ("/" if p.is_dir() else "") for p in folder.iterdir()
+                   if p.name != "status.json")
+    print(f"run folder: {folder} ({', '.join(files)})")
     return 0
 
 
@@ -175,7 +187,11 @@ def _bench(args) -> int:
         tactile = {k: v for k, v in evaluate_tactile(data_dir=args.tactile_data,
                                                      out_dir=None).items() if k != "per_image"}
     result = run_bench(tuple(args.structures), tuple(args.seeds), tuple(args.passive),
-                       args.out, tactile, args.scenario)
+                       args.out, tactile, args.scenario, _workers(args), args.ray_address)
+    for failure in result["failed"]:
+        print(f"bench: {failure['structure']} seed {failure['seed']} failed: "
+              f"{failure['traceback'].strip().splitlines()[-1]} (traceback in bench.json)",
+              file=sys.stderr)
     print(markdown_tables(result))
     print(f"bench.json in {Path(args.out).resolve()}")
     return 0
@@ -232,6 +248,24 @@ def _positive_float(text: str) -> float:
 
 
 SEED = _count(0)
+
+
+def _add_sweep_arguments(p: argparse.ArgumentParser, what: str) -> None:
+    p.add_argument("--workers", type=_count(1), default=None,
+                   help=f"{what} at once on a local Ray (default: as many as the cores when Ray "
+                        f"is installed, else 1: one after another in this process)")
+    p.add_argument("--ray-address", default=None,
+                   help="join this Ray cluster (e.g. HOST:6379 of `ray start --head`) instead of "
+                        "starting one")
+
+
+def _workers(args) -> int:
+    """``--workers``, or its default: the cores when Ray is installed, else 1."""
+    if args.workers is not None:
+        return args.workers
+    if importlib.util.find_spec("ray") is None:
+        return 1
+    return os.cpu_count() or 1
 
 
 class _Parser(argparse.ArgumentParser):
@@ -292,7 +326,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seed of sample 0 (default 100000; the default structures' seeds 1-21 "
                         "are refused)")
     p.add_argument("--scenario", default=None, help="base scenario YAML")
-    p.add_argument("--workers", type=_count(1), default=1, help="rendering processes")
+    _add_sweep_arguments(p, "samples (vision) or structures (tactile) rendered")
     p.set_defaults(func=_make_dataset)
 
     p = sub.add_parser("train", help="train a segmentation network")
@@ -361,6 +395,7 @@ def build_parser() -> argparse.ArgumentParser:
                    help="the scenario of every run (default diagrams/sim_default.yaml; a CB3: "
                         "diagrams/sim_cb3.yaml)")
     p.add_argument("--out", default="runs/bench")
+    _add_sweep_arguments(p, "runs")
     p.set_defaults(func=_bench)
 
     p = sub.add_parser("robot-check", help="connect to the UR5 over RTDE and print its "
@@ -423,7 +458,8 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     except (KeyboardInterrupt, RunInterrupted) as e:
         name = e.signal_name if isinstance(e, RunInterrupted) else "SIGINT"
-        print(f"drake-crack: interrupted by {name}", file=sys.stderr)
+        detail = f" ({e})" if isinstance(e, KeyboardInterrupt) and str(e) else ""
+        print(f"drake-crack: interrupted by {name}{detail}", file=sys.stderr)
         return 128 + signal.Signals[name].value
     finally:
         signal.signal(signal.SIGTERM, previous)

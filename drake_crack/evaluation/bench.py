@@ -1,7 +1,8 @@
 """``drake-crack bench``: the inspection over default structures and seeds, aggregated like the
 paper's Tables I–III (mean ± SD across structures and seeds), into ``bench.json`` and Markdown.
 
-Every run is a full ``drake-crack inspect`` (its folder is kept under ``runs/bench/<s>_<seed>``);
+Every run is a full ``drake-crack inspect`` (its folder is kept under ``runs/bench/<s>_<seed>``),
+run as a sweep job (``drake_crack.sweep``: one after another, or on Ray);
 the passive scan, ~15 simulated minutes per structure, runs on ``passive_structures`` at the first
 seed only. Table I comes from ``drake-crack eval tactile`` on the tactile data set's held-out
 structures.
@@ -21,6 +22,7 @@ from drake_crack.evaluation.metrics import PRESS_FORCE_RANGE_N
 from drake_crack.evaluation.run import run_inspection
 from drake_crack.scenario import load_scenario
 from drake_crack.structures.spec import DEFAULT_NAMES, resolve_spec
+from drake_crack.sweep import SweepInterrupted, run_jobs
 
 
 def _mean_sd(values) -> dict:
@@ -142,13 +144,28 @@ def expand_structures(entries) -> list[str]:
     return expanded
 
 
+def bench_job(scenario_path: str | None, scenario: str, entry: str, seed: int, method: str,
+              folder: str) -> dict:
+    """One bench run (a sweep job): its ``metrics.json``. Resumes: a run finished on the same
+    scenario is kept; anything else (a run that did not finish) is done again from the start."""
+    metrics_path = Path(folder) / "metrics.json"
+    metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else None
+    if metrics is None or metrics.get("scenario") != scenario:
+        metrics = run_inspection(scenario_path, structure=entry, method=method, seed=seed,
+                                 out_dir=folder, overwrite=True)
+    return metrics
+
+
 def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s06",),
               out_dir: str | Path = "runs/bench", tactile_eval: dict | None = None,
-              scenario_path: str | None = None) -> dict:
+              scenario_path: str | None = None, workers: int = 1,
+              ray_address: str | None = None) -> dict:
+    """Every structure × seed as a sweep job (``drake_crack.sweep``: in this process, or on Ray
+    with ``workers`` / ``ray_address``), then the tables over the runs that finished; a run
+    that failed is in ``failed`` with its traceback. Ctrl-C writes what finished and stops."""
     scenario = scenario_path or "diagrams/sim_default.yaml"
-    out = Path(out_dir)
+    out = Path(out_dir).resolve()
     out.mkdir(parents=True, exist_ok=True)
-    runs = []
     started = time.perf_counter()
     structures = expand_structures(structures)
     specs = {entry: resolve_spec(entry) for entry in structures}
@@ -157,32 +174,43 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
     if twice:
         # Runs are kept by name: the second would silently reuse the first's.
         raise InputError(f"--structures: more than one spec is named {', '.join(twice)}")
+    # Spec and scenario paths as given: a job resolves them in its worker's working directory
+    # (the project root, on every machine of a cluster: docs/scaling.md).
+    planned = []
     for entry in structures:
         name = specs[entry].name
         for seed in seeds:
             method = ("all" if (entry in passive_structures or name in passive_structures)
                       and seed == seeds[0] else "active")
-            folder = out / f"{name}_{seed}"
-            metrics_path = folder / "metrics.json"
-            metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else None
-            # Resume: a run finished on the same scenario is kept; anything else is done again.
-            if metrics is None or metrics.get("scenario") != str(scenario):
-                # A run that did not finish is done again from the start.
-                metrics = run_inspection(scenario_path, structure=entry, method=method,
-                                         seed=seed, out_dir=folder, overwrite=True)
-            runs.append({"structure": name, "seed": seed, "method": method,
-                         "with_fakes": specs[entry].has_fakes, "metrics": metrics})
-            print(f"bench: {name} seed {seed} done ({len(runs)} runs, "
-                  f"{time.perf_counter() - started:.0f} s)")
+            planned.append((f"{name}_{seed}", {
+                "scenario_path": scenario_path, "scenario": str(scenario), "entry": entry,
+                "seed": seed, "method": method, "folder": str(out / f"{name}_{seed}")},
+                {"structure": name, "seed": seed, "method": method,
+                 "with_fakes": specs[entry].has_fakes}))
+    interrupted = False
+    try:
+        results = run_jobs(bench_job, [(key, kwargs) for key, kwargs, _ in planned],
+                           workers=workers, ray_address=ray_address, desc="bench runs",
+                           unit="run")
+    except SweepInterrupted as stop:
+        results, interrupted = stop.results, True
+    runs = [{**about, "metrics": results[key].value} for key, _, about in planned
+            if key in results and results[key].ok]
+    failed = [{**about, "traceback": results[key].error} for key, _, about in planned
+              if key in results and not results[key].ok]
     result = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
-              "scenario": str(scenario),
+              "scenario": str(scenario), "workers": workers, "ray_address": ray_address,
+              "wall_s": round(time.perf_counter() - started, 1),
               "structures": [specs[e].name for e in structures], "seeds": list(seeds),
               "passive_structures": list(passive_structures),
               "noise": runs[0]["metrics"]["noise"] if runs else {},
               "contact_detector": load_scenario(scenario_path).contact_detector.__dict__,
               "tactile_segmentation": tactile_eval, **aggregate(runs),
-              "runs": [{k: v for k, v in r.items()} for r in runs]}
+              "failed": failed, "interrupted": interrupted, "runs": runs}
     (out / "bench.json").write_text(json.dumps(result, indent=1))
+    if interrupted:
+        raise KeyboardInterrupt(f"bench interrupted: {len(runs)} of {len(planned)} runs in "
+                                f"{out / 'bench.json'}")
     return result
 
 

@@ -2,7 +2,9 @@
 
 ``--method active`` simulates the whole inspection Diagram (``drake_crack.pipeline``) and, from
 the same capture, the two vision baselines (they cost no robot time); ``passive`` runs the raster
-scan through the same touch controller and reconstructs from every touch; ``all`` does both.
+scan through the same touch controller and reconstructs from every touch; ``all`` does both;
+``vision`` and ``aligned-vision`` capture once and segment (``capture_for_vision``: no Diagram is
+simulated, nothing touches).
 
 The run folder: ``metrics.json``, ``report.html``, ``meshcat.html``, ``contact_plan.png`` and
 ``contact_plan.json`` (the plan the touches followed: contacts, edges, the part's outline),
@@ -43,6 +45,7 @@ from drake_crack.pipeline import MakeInspectionDiagram
 from drake_crack.planning.contacts import spacing_m
 from drake_crack.planning.picture import plan_overlay
 from drake_crack.scenario import Scenario, scenario_with
+from drake_crack.station.capture import capture_rgbd
 from drake_crack.station.info import StationInfo, station_info
 from drake_crack.station.station import MakeStation, connect_arm
 from drake_crack.structures.spec import resolve_spec
@@ -52,7 +55,7 @@ from drake_crack.tactile.rejection import RejectionParams
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
 from drake_crack.vision import metrics as pixel_metrics
 from drake_crack.vision.labels import camera_labels
-from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
+from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS, VisualCrackSegmenter
 
 METHODS = ("active", "passive", "vision", "aligned-vision", "all")
 # After the sequencer is done, the tactile segmenter needs a tick to see the last touch.
@@ -124,18 +127,21 @@ def _control_loop():
 
 
 def _simulate_until_done(diagram, context, n_targets_of, limit_s: float, label: str,
-                         streams_to_an_arm: bool = False) -> float:
+                         streams_to_an_arm: bool = False, on_start=None) -> float:
     """Advances until the ``done`` output is set; returns wall seconds. A progress bar follows the
     touch log. As fast as it can, on a real arm too: the arm port paces itself to the arm
     (``hw_ur5_rtde.system``), and a Simulator pacing to real time would burst after a stall.
     Initialisation (the capture, the visual inference, the networks' warm-up) comes first; with
-    ``streams_to_an_arm`` it and the rest run as a control loop (``_control_loop``)."""
+    ``streams_to_an_arm`` it and the rest run as a control loop (``_control_loop``);
+    ``on_start(context)`` is called once it is done, before the first step."""
     simulator = Simulator(diagram, context)
     with _control_loop() if streams_to_an_arm else contextlib.nullcontext():
         # Initialised inside the control loop's settings: the networks' warm-up must run on the
         # thread count the loop uses (a first inference after a change of thread count builds
         # its kernels again: 0.4 s on busy cores, a stall).
         simulator.Initialize()
+        if on_start is not None:
+            on_start(context)
         return _advance_until_done(simulator, diagram, context, n_targets_of, limit_s, label)
 
 
@@ -169,12 +175,25 @@ def run_active(scenario: Scenario, out: Path, meshcat: Meshcat, vision_weights,
                                     arm_driver)
     context = diagram.CreateDefaultContext()
     plan_port = diagram.GetOutputPort("contact_plan")
+    station = diagram.GetSubsystemByName("station")
+    capture = {}
+
+    def keep_the_capture(context) -> None:
+        # The images the plan was made from (the capture at initialisation), for the vision
+        # baselines: the same as ``capture_for_vision`` gives.
+        station_context = station.GetMyContextFromRoot(context)
+        capture["rgb"] = station.GetOutputPort("camera.rgb_image").Eval(
+            station_context).data.copy()
+        capture["depth"] = station.GetOutputPort("camera.depth_image").Eval(
+            station_context).data[..., 0].copy()
+
     meshcat.StartRecording()
     try:
         try:
             wall = _simulate_until_done(diagram, context,
                                         lambda c: len(plan_port.Eval(c).contacts), limit_s,
-                                        "active touches", streams_to_an_arm=arm_driver is not None)
+                                        "active touches", streams_to_an_arm=arm_driver is not None,
+                                        on_start=keep_the_capture)
         finally:
             if arm_driver is not None:
                 # The Diagram has stopped ticking, however it ended: end the servo stream now
@@ -188,8 +207,6 @@ def run_active(scenario: Scenario, out: Path, meshcat: Meshcat, vision_weights,
     finally:
         meshcat.StopRecording()
         meshcat.PublishRecording()
-    station = diagram.GetSubsystemByName("station")
-    station_context = station.GetMyContextFromRoot(context)
     streaming = None
     if arm_driver is not None:
         arm = station.GetSubsystemByName("ur5_rtde")
@@ -201,10 +218,19 @@ def run_active(scenario: Scenario, out: Path, meshcat: Meshcat, vision_weights,
             "segmentation": diagram.GetOutputPort("segmentation").Eval(context),
             "plan": plan_port.Eval(context),
             "log": diagram.GetOutputPort("touch_log").Eval(context),
-            "report": diagram.GetOutputPort("tactile_report").Eval(context),
-            "rgb": station.GetOutputPort("camera.rgb_image").Eval(station_context).data.copy(),
-            "depth": station.GetOutputPort("camera.depth_image").Eval(
-                station_context).data[..., 0].copy()}
+            "report": diagram.GetOutputPort("tactile_report").Eval(context), **capture}
+
+
+def capture_for_vision(scenario: Scenario, vision_weights) -> dict:
+    """What the vision baselines need and nothing more: one capture of the station at
+    initialisation (the arm at its initial joints, as the active run captures) and its visual
+    segmentation — no Diagram is simulated, nothing touches."""
+    capture = capture_rgbd(scenario)
+    segmenter = VisualCrackSegmenter(scenario.camera.width, scenario.camera.height,
+                                     weights_path=vision_weights,
+                                     rendered=scenario.arm.sensors_rendered)
+    return {"segmentation": segmenter.segment(capture.rgb, 0.0), "rgb": capture.rgb,
+            "depth": capture.depth_m}
 
 
 def run_passive(scenario: Scenario, out: Path, tactile_weights, limit_s: float) -> dict:
@@ -361,13 +387,17 @@ def _inspect(scenario: Scenario, method: str, out: Path, status: RunStatus, resu
     methods: list[MethodResult] = []
     pictures: dict[str, np.ndarray] = {}
     crack_records: list[dict] = []
-    # The vision baselines come from the active run's capture; alone they still need one.
-    if method in ("active", "all", "vision", "aligned-vision"):
+    # The vision baselines come from the active run's capture; alone, from one capture.
+    if method in ("vision", "aligned-vision"):
+        status.at("capture")
+        active = capture_for_vision(scenario, vision_weights)
+    elif method in ("active", "all"):
         status.at("active inspection" if scenario.arm.simulated
                   else "active inspection on the RTDE arm")
         with connect_arm(scenario, out) as arm_driver:
             active = run_active(scenario, out, meshcat, vision_weights, tactile_weights,
                                 limit_s, arm_driver)
+    if method in ("active", "all", "vision", "aligned-vision"):
         status.at("vision baselines")
         labels = camera_labels(info, active["segmentation"].mask.shape)
         methods += _vision_baselines(active, info, labels, result, pictures)

@@ -42,6 +42,20 @@ class TactileRenderParams:
     noise_sigma: float = 2.0                   # 8-bit levels
 
 
+def _power(x: np.ndarray, n: float) -> np.ndarray:
+    """x ** n by squaring for a small whole n (a Phong exponent): a few products, not a pow."""
+    if n != int(n) or not 0 < n <= 64:
+        return x ** np.float32(n)
+    n, result, base = int(n), None, x
+    while n:
+        if n & 1:
+            result = base if result is None else result * base
+        n >>= 1
+        if n:
+            base = base * base
+    return result
+
+
 class TactileRenderer:
     """Renders 8-bit RGB tactile images (rows × cols of the webcam) from height maps.
 
@@ -65,8 +79,6 @@ class TactileRenderer:
         self._pixel_m = geometry.view_width_m / w / shading_scale
         K = webcam_K(geometry)
         self._cu, self._cv = np.float32(K[0, 2]), np.float32(K[1, 2])
-        v, u = np.mgrid[0:h, 0:w].astype(np.float32)
-        self._u, self._v = u, v
         elevation = np.deg2rad(params.light_elevation_deg)
         azimuths = np.deg2rad(np.asarray(params.light_azimuths_deg, np.float32))
         # Light directions (towards the lights) and Blinn half vectors with the webcam (at −z,
@@ -105,7 +117,7 @@ class TactileRenderer:
         inv = 1.0 / np.sqrt(gx * gx + gy * gy + np.float32(1.0))
         normals = np.stack([-gx * inv, -gy * inv, inv], axis=-1).reshape(-1, 3)
         lambert = np.maximum(normals @ self._L, 0) * self._gain
-        specular = np.maximum(normals @ self._H, 0) ** np.float32(p.shininess) * self._gain
+        specular = _power(np.maximum(normals @ self._H, 0), p.shininess) * self._gain
         image = lambert @ self._diffuse_rgb + specular @ self._specular_rgb + self._ambient_rgb
         return image.reshape(*height_m.shape, 3)
 
@@ -122,20 +134,22 @@ class TactileRenderer:
         contact = h > 0
         if p.texture_m > 0 and rng is not None and contact.any():
             h = h + np.where(contact, self._cut(self._grain, rng) * np.float32(p.texture_m), 0)
-        if p.elastomer_blur_px > 0:
-            h = cv2.GaussianBlur(h, (0, 0), p.elastomer_blur_px)
         small = cv2.resize(h, (self._small[1], self._small[0]), interpolation=cv2.INTER_AREA)
+        if p.elastomer_blur_px > 0:
+            # The blur at the shading resolution: the same spread, a quarter of the pixels.
+            small = cv2.GaussianBlur(small, (0, 0), p.elastomer_blur_px * self._scale)
         image = self.shade(small) * np.float32(255.0)
-        # One remap: shading resolution → image resolution, magnified about the optical centre
+        # One warp: shading resolution → image resolution, magnified about the optical centre
         # as the webcam sees the pressed gel.
-        magnify = np.float32(1.0)
-        if contact.any():
-            magnify = np.float32(1.0 - float(np.median(height_map_m[contact])) /
-                                 self.geometry.Z_c_m)
-        s = np.float32(self._scale)
-        map_u = (self._cu + (self._u - self._cu) * magnify + 0.5) * s - 0.5
-        map_v = (self._cv + (self._v - self._cv) * magnify + 0.5) * s - 0.5
-        image = cv2.remap(image, map_u, map_v, cv2.INTER_LINEAR, borderMode=cv2.BORDER_REPLICATE)
+        magnify = 1.0 / self.magnification(height_map_m)
+        # Output pixel (u, v) reads the shading image at ((c + (u − c)·m + ½)·s − ½).
+        scale = self._scale * magnify
+        shift_u = (self._cu * (1.0 - magnify) + 0.5) * self._scale - 0.5
+        shift_v = (self._cv * (1.0 - magnify) + 0.5) * self._scale - 0.5
+        image = cv2.warpAffine(image, np.array([[scale, 0.0, shift_u], [0.0, scale, shift_v]]),
+                               (self._shape[1], self._shape[0]),
+                               flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                               borderMode=cv2.BORDER_REPLICATE)
         if p.noise_sigma > 0 and rng is not None:
             image += np.float32(p.noise_sigma) * self._cut(
                 self._noise[int(rng.integers(self.NOISE_BANK))], rng)
@@ -144,11 +158,14 @@ class TactileRenderer:
     def magnification(self, height_map_m: np.ndarray) -> float:
         """Z_c / (Z_c − h) of a capture: how much larger than the gel-plane model the webcam sees
         the pressed surface."""
-        contact = height_map_m > 0
-        if not contact.any():
+        # The median indentation of every fourth pixel each way: the same to a micrometre.
+        sampled = np.asarray(height_map_m)[::4, ::4]
+        pressed = sampled[sampled > 0]
+        if not len(pressed):
+            pressed = height_map_m[height_map_m > 0]
+        if not len(pressed):
             return 1.0
-        pressed = float(np.median(height_map_m[contact]))
-        return self.geometry.Z_c_m / (self.geometry.Z_c_m - pressed)
+        return self.geometry.Z_c_m / (self.geometry.Z_c_m - float(np.median(pressed)))
 
 
 class GelSightImage(LeafSystem):

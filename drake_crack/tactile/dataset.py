@@ -25,13 +25,13 @@ from pathlib import Path
 import cv2
 import numpy as np
 from pydrake.math import RigidTransform, RotationMatrix
-from tqdm import tqdm
 
 from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
 from drake_crack.scenario import load_scenario
 from drake_crack.station.gelsight import webcam_K
 from drake_crack.geometry import polygon_mask
 from drake_crack.structures.spec import random_spec
+from drake_crack.sweep import run_jobs
 from drake_crack.tactile.probe import KinematicProbe
 from drake_crack.station.gelsight_image import TactileRenderer
 
@@ -145,24 +145,34 @@ def _edge_touches(probe: KinematicProbe, spec, gaps: list[dict], K: np.ndarray,
     return out
 
 
+def structure_job(out: str, k: int, params: TactileDatasetParams) -> int:
+    """Structure ``k``'s touches as a sweep job (``drake_crack.sweep``)."""
+    return make_structure_touches(Path(out), k, params, TactileRenderer())
+
+
 def make_tactile_dataset(out_dir: str | Path,
                          params: TactileDatasetParams = TactileDatasetParams(),
-                         splits: tuple[str, ...] = ("train", "test")) -> Path:
-    """Renders the structures of ``splits`` (finished ones are skipped) and writes
-    ``dataset.json`` counting what the folder holds."""
+                         splits: tuple[str, ...] = ("train", "test"), workers: int = 1,
+                         ray_address: str | None = None) -> Path:
+    """Renders the structures of ``splits`` (finished ones are skipped) as sweep jobs (in this
+    process, or on Ray with ``workers`` / ``ray_address``) and writes ``dataset.json`` counting
+    what the folder holds, with the structures that failed and why."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    renderer = TactileRenderer()
     n_train = round(params.structures * params.train_fraction)
     chosen = [k for k in range(params.structures)
               if ("train" if k < n_train else "test") in splits]
-    for k in tqdm(chosen, desc=f"tactile structures ({', '.join(splits)})", unit="structure"):
-        make_structure_touches(out, k, params, renderer)
+    results = run_jobs(structure_job, [(str(FIRST_SEED + k), {"out": str(out.resolve()), "k": k,
+                                                              "params": params})
+                                       for k in chosen],
+                       workers=workers, ray_address=ray_address,
+                       desc=f"tactile structures ({', '.join(splits)})", unit="structure")
+    failed = {key: r.error.strip().splitlines()[-1] for key, r in results.items() if not r.ok}
     counts = {FIRST_SEED + k: int((out / "done" / f"{FIRST_SEED + k}").read_text())
               for k in range(params.structures) if (out / "done" / f"{FIRST_SEED + k}").exists()}
     summary = {"kind": "tactile", "first_seed": FIRST_SEED, "params": asdict(params),
                "train_images": sum(v for s, v in counts.items() if s < FIRST_SEED + n_train),
                "test_images": sum(v for s, v in counts.items() if s >= FIRST_SEED + n_train),
-               "per_structure": {str(k): v for k, v in counts.items()}}
+               "per_structure": {str(k): v for k, v in counts.items()}, "failed": failed}
     (out / "dataset.json").write_text(json.dumps(summary, indent=1))
     return out

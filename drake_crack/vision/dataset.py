@@ -23,17 +23,16 @@ from __future__ import annotations
 import copy
 import json
 import os
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
 import cv2
 import numpy as np
-from tqdm import tqdm
 
 from drake_crack.scenario import LightConfig, OccluderConfig, Scenario, load_scenario
 from drake_crack.station.capture import capture_rgbd
 from drake_crack.structures.spec import random_spec
+from drake_crack.sweep import run_jobs
 from drake_crack.vision.errors import DatasetError
 from drake_crack.vision.labels import camera_labels
 
@@ -152,26 +151,18 @@ def make_sample(out: Path, seed: int, base: Scenario) -> None:
         "occluders": len(scenario.occluders)})
 
 
-def _make_or_report(out: Path, seed: int, base: Scenario) -> str | None:
-    """Makes one sample; returns the error text instead of raising, so one bad sample does not
-    lose the run (the failure is also written to ``failed/<seed>.txt``)."""
-    try:
-        make_sample(out, seed, base)
-    except Exception as e:  # any failure of one sample is reported and the run goes on
-        (out / "failed").mkdir(exist_ok=True)
-        (out / "failed" / f"{seed}.txt").write_text(f"{type(e).__name__}: {e}\n")
-        return f"{seed}: {type(e).__name__}: {e}"
-    return None
-
-
-def _worker(args) -> str | None:
-    out, seed, scenario_path = args
-    return _make_or_report(Path(out), seed, load_scenario(scenario_path))
+def sample_job(out: str, seed: int, scenario_path: str | None) -> None:
+    """One sample as a sweep job (``drake_crack.sweep``)."""
+    make_sample(Path(out), seed, load_scenario(scenario_path))
 
 
 def make_vision_dataset(out_dir: str | Path, n: int, first_seed: int = FIRST_SEED,
-                        scenario_path: str | None = None, workers: int = 1) -> Path:
-    """Makes (or completes) ``n`` samples with seeds ``first_seed … first_seed + n − 1``."""
+                        scenario_path: str | None = None, workers: int = 1,
+                        ray_address: str | None = None) -> Path:
+    """Makes (or completes) ``n`` samples with seeds ``first_seed … first_seed + n − 1``, as
+    sweep jobs (``drake_crack.sweep``: in this process, or on Ray with ``workers`` /
+    ``ray_address``). A sample that fails is reported (``failed/<seed>.txt``) and the others
+    go on."""
     if isinstance(first_seed, bool) or not isinstance(first_seed, int) or first_seed <= 21:
         raise DatasetError(f"first_seed (--first-seed): {first_seed!r} overlaps the seeds of the "
                            "default structures (1–21); use a larger one (default 100000)")
@@ -182,26 +173,19 @@ def make_vision_dataset(out_dir: str | Path, n: int, first_seed: int = FIRST_SEE
         (out / sub).mkdir(parents=True, exist_ok=True)
     seeds = [first_seed + k for k in range(n)]
     todo = [s for s in seeds if not (out / "meta" / f"{s}.json").exists()]
+    # Each render leaves some 30–50 MB behind in the process (500 images in one process ran a
+    # 24 GiB machine out of memory): worker processes are replaced every RECYCLE_EVERY images.
+    results = run_jobs(sample_job, [(str(s), {"out": str(out.resolve()), "seed": s,
+                                              "scenario_path": scenario_path}) for s in todo],
+                       workers=workers, ray_address=ray_address, desc="vision samples",
+                       unit="img", recycle_every=RECYCLE_EVERY)
     failures = []
-    with tqdm(total=n, initial=n - len(todo), desc="vision samples", unit="img") as bar:
-        # Each render leaves some 30–50 MB behind in the process (500 images in one process
-        # ran a 24 GiB machine out of memory), so a long job renders in worker processes that
-        # are replaced every RECYCLE_EVERY images.
-        in_process = workers <= 1 and len(todo) <= RECYCLE_EVERY
-        if in_process:
-            base = load_scenario(scenario_path)
-            results = (_make_or_report(out, s, base) for s in todo)
-        else:
-            pool = ProcessPoolExecutor(max_workers=max(workers, 1),
-                                       max_tasks_per_child=RECYCLE_EVERY)
-            results = pool.map(_worker, [(str(out), s, scenario_path) for s in todo])
-        for error in results:
-            if error is not None:
-                failures.append(error)
-                bar.write(f"sample failed: {error}")
-            bar.update()
-        if not in_process:
-            pool.shutdown()
+    for key, result in results.items():
+        if not result.ok:
+            last = result.error.strip().splitlines()[-1]
+            (out / "failed").mkdir(exist_ok=True)
+            (out / "failed" / f"{key}.txt").write_text(result.error)
+            failures.append(f"{key}: {last}")
     _atomic_write_json(out / "dataset.json", {
         "kind": "vision", "first_seed": first_seed, "n": n,
         "complete": n - len(failures), "failed": failures,

@@ -1,0 +1,110 @@
+"""Sweeps (``drake_crack.sweep``): one after another in this process, or on a local Ray with two
+workers; the bench as a sweep gives the same figures either way."""
+
+import os
+import sys
+
+import pytest
+import yaml
+
+from drake_crack.errors import InputError
+from drake_crack.sweep import SweepInterrupted, run_jobs
+
+ray = pytest.importorskip("ray")
+
+
+def square_unless_three(x: int) -> int:
+    if x == 3:
+        raise ValueError("three is refused")
+    return x * x
+
+
+def threads_and_pid() -> tuple[int, int]:
+    import torch
+
+    return torch.get_num_threads(), os.getpid()
+
+
+def interrupted_at_two(x: int) -> int:
+    if x == 2:
+        raise KeyboardInterrupt
+    return x
+
+
+JOBS = [(str(x), {"x": x}) for x in range(5)]
+
+
+@pytest.fixture(scope="module")
+def local_ray():
+    """One local Ray for the module (a sweep leaves a Ray it did not start running). This
+    module's job functions travel by value: the workers cannot import a test module."""
+    ray.cloudpickle.register_pickle_by_value(sys.modules[__name__])
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    yield
+    ray.shutdown()
+
+
+def test_a_failing_job_is_reported_and_the_others_finish_in_process():
+    results = run_jobs(square_unless_three, JOBS)
+    assert [r.value for r in results.values()] == [0, 1, 4, None, 16]
+    assert not results["3"].ok and "ValueError: three is refused" in results["3"].error
+    assert "square_unless_three" in results["3"].error          # the traceback, not a summary
+
+
+def test_ctrl_c_keeps_the_finished_jobs():
+    with pytest.raises(SweepInterrupted) as stop:
+        run_jobs(interrupted_at_two, JOBS)
+    assert {k: r.value for k, r in stop.value.results.items()} == {"0": 0, "1": 1}
+
+
+def test_bad_sweeps_fail_naming_the_argument():
+    with pytest.raises(InputError, match="--workers: must be an integer >= 1, got 0"):
+        run_jobs(square_unless_three, JOBS, workers=0)
+    with pytest.raises(InputError, match="its own key"):
+        run_jobs(square_unless_three, JOBS + JOBS[:1])
+
+
+def test_two_workers_on_a_local_ray_give_the_serial_results(local_ray):
+    on_ray = run_jobs(square_unless_three, JOBS, workers=2)
+    serial = run_jobs(square_unless_three, JOBS)
+    assert [r.value for r in on_ray.values()] == [r.value for r in serial.values()]
+    assert list(on_ray) == [key for key, _ in JOBS]
+    assert not on_ray["3"].ok and "ValueError: three is refused" in on_ray["3"].error
+
+
+def test_each_ray_job_gets_its_share_of_the_cores(local_ray):
+    results = run_jobs(threads_and_pid, [(str(k), {}) for k in range(4)], workers=2)
+    share = max((os.cpu_count() or 1) // 2, 1)
+    assert {r.value[0] for r in results.values()} == {share}
+    assert all(r.value[1] != os.getpid() for r in results.values())   # in the workers
+
+
+TINY = {
+    "name": "tiny", "size": [0.07, 0.05, 0.01], "color": [0.75, 0.73, 0.70],
+    "cracks": [{"points": [[-0.022, -0.006], [-0.004, 0.002], [0.014, 0.0]], "width": 0.0015,
+                "depth": 0.01}],
+    "fakes": [{"points": [[-0.015, 0.016], [0.018, 0.014]], "width": 0.0018,
+               "color": [0.12, 0.12, 0.12]}],
+}
+
+
+def _without_wall_time(value):
+    """A result less what the wall clock measured (the machine's, not the method's)."""
+    if isinstance(value, dict):
+        return {k: _without_wall_time(v) for k, v in value.items()
+                if "wall" not in k and k != "real_time_factor"}
+    if isinstance(value, list):
+        return [_without_wall_time(v) for v in value]
+    return value
+
+
+def test_a_two_run_bench_on_ray_gives_the_serial_figures(local_ray, tmp_path):
+    from drake_crack.evaluation.bench import run_bench
+
+    spec = tmp_path / "tiny.yaml"
+    spec.write_text(yaml.safe_dump(TINY))
+    serial = run_bench((str(spec),), (0, 1), (), tmp_path / "serial")
+    on_ray = run_bench((str(spec),), (0, 1), (), tmp_path / "ray", workers=2)
+    assert serial["failed"] == on_ray["failed"] == [] and len(on_ray["runs"]) == 2
+    for key in ("table2", "table3", "edges", "cracks", "presses", "runs"):
+        assert _without_wall_time(on_ray[key]) == _without_wall_time(serial[key]), key
