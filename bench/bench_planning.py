@@ -3,7 +3,7 @@ closed loop) over a noisy, quantised D435i-like depth image of a table 0.33 m aw
 
     .venv/bin/python bench/bench_planning.py [--repeats 20]
 
-Prints JSON: median and quartiles after a warm-up call (skan's numba compile, ~4 s, is excluded).
+Prints JSON: median and quartiles after a warm-up call.
 """
 
 import argparse

@@ -48,13 +48,16 @@ class PlanTargets(LeafSystem):
                                                    AbstractValue.Make(ContactPlan()))
         self.DeclareAbstractOutputPort("targets", lambda: AbstractValue.Make(TouchTargets()),
                                        self._calc)
+        self._converted: tuple[ContactPlan | None, TouchTargets] = (None, TouchTargets())
 
     def _calc(self, context, output) -> None:
-        # Recomputed after each planner poll (its state is rewritten, if unchanged): a few
-        # dozen contacts, microseconds.
+        # Asked for after each planner poll (its state is rewritten, if unchanged): the targets
+        # of the plan last converted are kept, a published plan is never changed.
         plan = self._plan.Eval(context)
-        output.set_value(TouchTargets.from_plan(plan) if np.isfinite(plan.capture_time_s)
-                         else TouchTargets())
+        if self._converted[0] is not plan:
+            self._converted = (plan, TouchTargets.from_plan(plan)
+                               if np.isfinite(plan.capture_time_s) else TouchTargets())
+        output.set_value(self._converted[1])
 
 
 def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
@@ -81,13 +84,15 @@ def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
     builder.Connect(station.GetOutputPort("camera.X_WC_believed"), planner.GetInputPort("X_WC"))
     targets = builder.AddNamedSystem("plan_targets", PlanTargets())
     builder.Connect(planner.GetOutputPort("contact_plan"), targets.get_input_port())
-    sequencer, _ = AddTouchController(builder, station, scenario, run_dir)
+    # Touch records are written beside the loop (``run_active`` flushes them).
+    sequencer, _ = AddTouchController(builder, station, scenario, run_dir, background_writes=True)
     builder.Connect(targets.get_output_port(), sequencer.GetInputPort("targets"))
-    # A real (or emulated) arm streams from this loop: its frames are segmented off the loop.
+    # Frames are segmented off the loop: an arm streaming from it must not stall, and in
+    # simulation the network runs beside the physics.
     tactile = builder.AddNamedSystem("tactile_crack_segmenter", TactileCrackSegmenter(
         TactileSegmentation(tactile_weights), scenario.arm.control_period_s,
         (GELSIGHT.image_height_px, GELSIGHT.image_width_px, 3),
-        background=not scenario.arm.simulated))
+        background=True))
     builder.Connect(sequencer.GetOutputPort("touch_log"), tactile.get_input_port())
     reconstructor = builder.AddNamedSystem("tactile_reconstructor",
                                            TactileReconstructor())

@@ -519,13 +519,19 @@ class CracksConfig:
     association_mm: float = 3.0
 
 
+PLANT_TIME_STEP_S = 0.004
+
+
 @dataclass
 class Scenario:
     """One inspection set-up. ``random_seed`` seeds every simulated noise source."""
 
     random_seed: int = 0
+    # The plant steps 4 ms, half the arm's 8 ms control period: SAP's implicit contact is stable
+    # at that step on the gel, and the presses and the reconstruction match 1 ms steps within
+    # their noise (BENCHMARKS.md, issue 21), at a third of the simulation's cost.
     plant_config: MultibodyPlantConfig = field(default_factory=lambda: MultibodyPlantConfig(
-        time_step=0.001, contact_model="hydroelastic_with_fallback",
+        time_step=PLANT_TIME_STEP_S, contact_model="hydroelastic_with_fallback",
         discrete_contact_approximation="sap"))
     structure: StructureConfig = field(default_factory=StructureConfig)
     table: TableConfig = field(default_factory=TableConfig)

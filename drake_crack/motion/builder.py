@@ -26,10 +26,12 @@ from drake_crack.station.gelsight import GELSIGHT
 
 
 def AddTouchController(builder: DiagramBuilder, station: Diagram, scenario: Scenario,
-                       run_dir: str | Path | None = None) -> tuple[TouchSequencer,
-                                                                   ForceContactDetector]:
+                       run_dir: str | Path | None = None, background_writes: bool | None = None
+                       ) -> tuple[TouchSequencer, ForceContactDetector]:
     """Adds the sequencer, the trajectory source and the detector, and connects them to the
-    station. The sequencer's ``targets`` input is left for the caller."""
+    station. The sequencer's ``targets`` input is left for the caller. ``background_writes``:
+    the touch records written on a worker thread (``TouchWriter``; the caller flushes them,
+    ``TouchSequencer.flush_writes``), by default with an arm streaming from the loop."""
     arm = scenario.arm
     period = arm.control_period_s
     q_home = np.asarray(arm.initial_q_rad)
@@ -38,7 +40,8 @@ def AddTouchController(builder: DiagramBuilder, station: Diagram, scenario: Scen
         q_home, X_WB, GELSIGHT.X_GF, scenario.motion, scenario.contact_detector, period,
         repeatability_m=arm.repeatability_m, seed=scenario.random_seed,
         writer=TouchWriter(Path(run_dir) if run_dir is not None else None,
-                           background=not scenario.arm.simulated)))
+                           background=(not scenario.arm.simulated
+                                       if background_writes is None else background_writes))))
     source = builder.AddNamedSystem("trajectory_source", TrajectorySource(
         q_home, X_WB, GELSIGHT.X_GF, scenario.motion, period))
     detector = builder.AddNamedSystem("force_contact_detector", ForceContactDetector(

@@ -65,13 +65,14 @@ class TactileCrackSegmenter(LeafSystem):
     initialisation: its first real frame would otherwise pay the first inference's set-up
     (~0.3 s on two quiet cores, well over a second on busy ones) in the middle of a touch.
 
-    With ``background`` (an arm streaming from this Diagram's loop) each frame is segmented on a
-    worker thread and its result lands in the state at the first update after it is ready: one
-    inference takes 0.2–0.4 s on busy cores, longer than the stream may stall (0.4 s). The
-    frames in flight are kept in the system (like a driver's pending I/O), their results only
-    ever in the state; ``busy`` says whether any is in flight. Without it (simulation) each frame
-    is segmented in the update that first sees it, so results arrive at the same simulated time
-    on every run."""
+    With ``background`` (the inspection's choice) each frame is segmented on a worker thread and
+    its result lands in the state at the first update after it is ready: one inference takes
+    0.2–0.4 s on busy cores, longer than an arm's stream may stall (0.4 s), and in simulation it
+    runs beside the physics on the other core. The frames in flight are kept in the system (like
+    a driver's pending I/O), their results only ever in the state; ``busy`` says whether any is
+    in flight, and the run waits for them before its report (the same masks either way; only
+    when they land, in simulated time, depends on the machine). Without it each frame is
+    segmented in the update that first sees it, at the same simulated time on every run."""
 
     def __init__(self, segmentation: TactileSegmentation, period_s: float,
                  frame_shape: tuple[int, int, int] = (480, 640, 3), background: bool = False):
