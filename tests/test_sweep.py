@@ -9,6 +9,7 @@ import yaml
 
 from drake_crack.errors import InputError
 from drake_crack.sweep import SweepInterrupted, run_jobs
+from small_structure import SMALL
 
 ray = pytest.importorskip("ray")
 
@@ -79,15 +80,6 @@ def test_each_ray_job_gets_its_share_of_the_cores(local_ray):
     assert all(r.value[1] != os.getpid() for r in results.values())   # in the workers
 
 
-TINY = {
-    "name": "tiny", "size": [0.07, 0.05, 0.01], "color": [0.75, 0.73, 0.70],
-    "cracks": [{"points": [[-0.022, -0.006], [-0.004, 0.002], [0.014, 0.0]], "width": 0.0015,
-                "depth": 0.01}],
-    "fakes": [{"points": [[-0.015, 0.016], [0.018, 0.014]], "width": 0.0018,
-               "color": [0.12, 0.12, 0.12]}],
-}
-
-
 def _without_wall_time(value):
     """A result less what the wall clock measured (the machine's, not the method's)."""
     if isinstance(value, dict):
@@ -102,7 +94,7 @@ def test_a_two_run_bench_on_ray_gives_the_serial_figures(local_ray, tmp_path):
     from drake_crack.evaluation.bench import run_bench
 
     spec = tmp_path / "tiny.yaml"
-    spec.write_text(yaml.safe_dump(TINY))
+    spec.write_text(yaml.safe_dump(SMALL))
     serial = run_bench((str(spec),), (0, 1), (), tmp_path / "serial")
     on_ray = run_bench((str(spec),), (0, 1), (), tmp_path / "ray", workers=2)
     assert serial["failed"] == on_ray["failed"] == [] and len(on_ray["runs"]) == 2
