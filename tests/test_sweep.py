@@ -100,3 +100,35 @@ def test_a_two_run_bench_on_ray_gives_the_serial_figures(local_ray, tmp_path):
     assert serial["failed"] == on_ray["failed"] == [] and len(on_ray["runs"]) == 2
     for key in ("table2", "table3", "edges", "cracks", "presses", "runs"):
         assert _without_wall_time(on_ray[key]) == _without_wall_time(serial[key]), key
+
+
+def slow_square(x: int) -> int:
+    import time
+
+    time.sleep(0.5 * x)
+    return x * x
+
+
+def test_ctrl_c_on_ray_cancels_the_rest_and_keeps_the_finished(local_ray, monkeypatch):
+    """Ctrl-C while the driver waits on Ray (simulated: the wait raises it once a job has
+    finished): the finished jobs come back, the others are cancelled."""
+    from drake_crack import sweep
+
+    real_wait, finished = ray.wait, []
+
+    def wait_then_interrupt(refs, **kwargs):
+        if finished:
+            raise KeyboardInterrupt
+        ready, rest = real_wait(refs, **kwargs)
+        finished.extend(ready)
+        return ready, rest
+
+    monkeypatch.setattr(ray, "wait", wait_then_interrupt)
+    cancelled = []
+    real_cancel = ray.cancel
+    monkeypatch.setattr(ray, "cancel", lambda ref, **kw: (cancelled.append(ref),
+                                                         real_cancel(ref, **kw)))
+    with pytest.raises(sweep.SweepInterrupted) as stop:
+        run_jobs(slow_square, [(str(x), {"x": x}) for x in range(6)], workers=2)
+    assert len(stop.value.results) == 1 and all(r.ok for r in stop.value.results.values())
+    assert len(cancelled) == 5
