@@ -158,7 +158,6 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
     far as the touches felt the crack go on past it (``_extension``)."""
     keep = np.isfinite(chain_W).all(axis=1)
     chain_W, chain_width_m = chain_W[keep], chain_width_m[keep]
-    every_width_m = tactile_width_m
     if len(chain_W) < 2:
         return []
     smooth = uniform_filter1d(chain_W, 2 * CHAIN_SMOOTHING_PX + 1, axis=0, mode="nearest")
@@ -169,6 +168,7 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
     bins = max(int(np.ceil(s_dense[-1] / step)), 1)
     which = np.zeros(0, int)
     offsets = np.zeros((0, 3))
+    near_width_m = np.zeros(0)
     if len(tactile_W):
         distance, nearest = cKDTree(dense).query(tactile_W)
         # Points past the chain's ends are the view's overhang, not more of this chain.
@@ -180,7 +180,7 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
                                         1e-12)
             near &= (np.abs(np.sum(tactile_tangent_W * chain_tangent[nearest], axis=1))
                      >= np.cos(np.radians(ALONG_CHAIN_DEG)))
-        tactile_width_m = tactile_width_m[near]
+        near_width_m = tactile_width_m[near]
         offsets = tactile_W[near] - dense[nearest[near]]
         which = np.minimum((s_dense[nearest[near]] / step).astype(int), bins - 1)
     s_mid = np.minimum((np.arange(bins) + 0.5) * step, s_dense[-1])
@@ -188,12 +188,12 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
     # A step measures when most of its points do (the few left beside a junction's points are
     # the mask's corners and spurs there); a felt step that does not takes the width of the
     # nearest measured steps along the chain.
-    measured = np.array([np.isfinite(tactile_width_m[which == b]).mean() >= 0.5
+    measured = np.array([np.isfinite(near_width_m[which == b]).mean() >= 0.5
                          if (which == b).any() else False for b in range(bins)], bool)
     measured &= (s_mid >= junction_m[0]) & (s_mid <= s_dense[-1] - junction_m[1])
     tactile_width = np.full(bins, np.nan)
     if measured.any():
-        tactile_width[measured] = [np.nanmedian(tactile_width_m[which == b])
+        tactile_width[measured] = [np.nanmedian(near_width_m[which == b])
                                    for b in np.nonzero(measured)[0]]
         tactile_width[felt & ~measured] = np.interp(s_mid[felt & ~measured], s_mid[measured],
                                                     tactile_width[measured])
@@ -202,9 +202,10 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
     # error. Each felt step's offset from the chain, interpolated across the steps not felt.
     offset = np.zeros((bins, 3))
     if felt.any():
-        measured = np.array([np.median(offsets[which == b], axis=0) for b in np.nonzero(felt)[0]])
+        step_offset = np.array([np.median(offsets[which == b], axis=0)
+                                for b in np.nonzero(felt)[0]])
         for k in range(3):
-            offset[:, k] = np.interp(s_mid, s_mid[felt], measured[:, k])
+            offset[:, k] = np.interp(s_mid, s_mid[felt], step_offset[:, k])
     centre = np.column_stack([np.interp(s_mid, s_dense, dense[:, k]) for k in range(3)]) + offset
     centre = uniform_filter1d(centre, 3, axis=0, mode="nearest")
     samples = [WidthSample(0.0, smooth[0] + offset[0],
@@ -223,7 +224,7 @@ def edge_profile(chain_W: np.ndarray, chain_width_m: np.ndarray, tactile_W: np.n
         back = min(int(EXTENSION_DIRECTION_M / DENSE_STEP_M), len(dense) - 1)
         ends = [(samples[0].p_W, dense[0] - dense[back]) if extend[0] else None,
                 (samples[-1].p_W, dense[-1] - dense[-1 - back]) if extend[1] else None]
-        before, after = (_extension(end[0], end[1], tactile_W, every_width_m,
+        before, after = (_extension(end[0], end[1], tactile_W, tactile_width_m,
                                     tactile_tangent_W, config) if end is not None else []
                          for end in ends)
         shift = 1e3 * before[-1][0] if before else 0.0

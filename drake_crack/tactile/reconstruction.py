@@ -38,6 +38,7 @@ from skimage.morphology import skeletonize
 from scipy.spatial import cKDTree
 
 from drake_crack.planning.part_outline import distance_to_outline
+from drake_crack.skeleton import skeleton_graph
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
 from drake_crack.geometry import project_points
 
@@ -324,14 +325,14 @@ def drop_contradicted_regions(masks: list[np.ndarray], X_WC: list[RigidTransform
 
 
 def junction_points(skeleton: np.ndarray, distance_px: np.ndarray) -> np.ndarray:
-    """The skeleton pixels near a branch point (a skeleton pixel with three or more skeleton
-    neighbours): within ``JUNCTION_REACH`` times the branch point's distance to the mask's
-    boundary (``distance_px``, the distance transform) of it."""
+    """The skeleton pixels near a branch point of the skeleton's graph
+    (``drake_crack.skeleton.skeleton_graph``): within ``JUNCTION_REACH`` times the branch
+    point's distance to the mask's boundary (``distance_px``, the distance transform) of it."""
     skeleton = np.asarray(skeleton, bool)
-    neighbours = cv2.filter2D(skeleton.astype(np.uint8), -1, np.ones((3, 3), np.uint8),
-                              borderType=cv2.BORDER_CONSTANT) - 1
+    graph = skeleton_graph(skeleton)
     near = np.zeros(skeleton.shape, np.uint8)
-    for r, c in np.argwhere(skeleton & (neighbours >= 3)):
+    for node in graph.branch_points:
+        r, c = graph.nodes[node]
         cv2.circle(near, (int(c), int(r)), int(np.ceil(JUNCTION_REACH * distance_px[r, c])), 1,
                    -1)
     return skeleton & (near > 0)
