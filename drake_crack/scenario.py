@@ -506,6 +506,9 @@ class CracksConfig:
     Width is profiled every ``profile_step_mm`` of centreline from the tactile centreline points
     within ``association_mm`` of the visual chain (from the visual mask where no touch reached;
     3 mm: the hand-eye error, ~2 mm at the part, plus half a wide crack).
+    An arm the touches felt and no chain follows is a branch of its crack when it lies more than
+    ``branch_offset_mm`` (or half the crack's width) off every centreline, is ``min_branch_mm``
+    long and ``branch_touches`` touches felt it (``tactile.cracks.tactile_branches``).
     A real crack is compared with the tolerable width of its ``exposure`` in
     ``tolerable_width_mm`` (defaults: ACI 224R-01 Table 4.1 — dry air or protective membrane
     0.41 mm; humidity, moist air, soil 0.30; de-icing chemicals 0.18; seawater and spray,
@@ -517,6 +520,9 @@ class CracksConfig:
         "water_retaining": 0.10})
     profile_step_mm: float = 1.0
     association_mm: float = 3.0
+    branch_offset_mm: float = 0.5
+    min_branch_mm: float = 2.0
+    branch_touches: int = 2
 
 
 PLANT_TIME_STEP_S = 0.004
@@ -753,6 +759,11 @@ def _check_cracks(c: "CracksConfig") -> None:
                             f"got {c.exposure!r}")
     _at_least(c.profile_step_mm, "cracks.profile_step_mm", 0.0)
     _at_least(c.association_mm, "cracks.association_mm", 0.0)
+    _at_least(c.branch_offset_mm, "cracks.branch_offset_mm", 0.0)
+    _at_least(c.min_branch_mm, "cracks.min_branch_mm", 0.0)
+    if isinstance(c.branch_touches, bool) or c.branch_touches < 1:
+        raise ScenarioError(f"cracks.branch_touches: must be an integer >= 1, "
+                            f"got {c.branch_touches}")
 
 
 def validate(scenario: Scenario) -> Scenario:

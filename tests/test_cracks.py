@@ -365,3 +365,68 @@ def test_a_branchs_widths_are_scored_against_its_own_true_crack_at_a_junction():
     scores = crack_scores([crack], gt, RigidTransform())
     assert (scores["matched"], scores["spurious"]) == (2, 0)
     assert scores["width_error_mm"]["max"] <= 1e-9
+
+
+def _line_points(start_m, end_m, width_m: float) -> tuple[np.ndarray, np.ndarray]:
+    """Tactile centreline points a gel pixel apart from ``start_m`` to ``end_m`` (x, y in m, on
+    the z = 0 plane) and their widths."""
+    start, end = np.r_[start_m, 0.0], np.r_[end_m, 0.0]
+    n = int(np.linalg.norm(end - start) / GELSIGHT.pixel_m) + 1
+    return np.linspace(start, end, n), np.full(n, width_m)
+
+
+def _piece(start_m, end_m, width_mm: float) -> list:
+    from drake_crack.tactile.cracks import WidthSample
+
+    p, _ = _line_points(start_m, end_m, 0.0)
+    s = 1e3 * np.linalg.norm(p - p[0], axis=1)
+    return [WidthSample(float(a), q, width_mm, TACTILE) for a, q in zip(s[::40], p[::40])]
+
+
+def test_a_fork_the_camera_saw_as_one_crack_gets_its_other_arm_from_the_touches():
+    """A 1.0 mm crack along x, and a 0.8 mm arm leaving it at x = 10 mm, 2.5 mm aside at
+    x = 25 mm (9.5°): the touches felt both, the centreline follows the first only. The arm is
+    found with its widths, from the fork (its points leave the centreline's band 3 mm further
+    on) to its end."""
+    from drake_crack.tactile.cracks import tactile_branches
+
+    main, main_w = _line_points([0.0, 0.0], [0.03, 0.0], 0.001)
+    arm, arm_w = _line_points([0.01, 0.0], [0.025, 0.0025], 0.0008)
+    points, widths = np.vstack([main, arm]), np.concatenate([main_w, arm_w])
+    # Two touches over it, a robot repeatability (30 µm) apart.
+    twice = np.vstack([points, points + [3e-5, 0.0, 0.0]])
+    touch = np.repeat([0, 1], len(points))
+    pieces = [_piece([0.0, 0.0], [0.03, 0.0], 1.0)]
+    (branch,) = tactile_branches(twice, np.tile(widths, 2), touch, pieces, CracksConfig())
+    p = np.array([w.p_W for w in branch])
+    assert np.linalg.norm(p[0, :2] - [0.01, 0.0]) <= 3e-4
+    assert np.linalg.norm(p[-1, :2] - [0.025, 0.0025]) <= 1e-4
+    arm_mm = 1e3 * np.hypot(0.015, 0.0025)
+    assert branch[-1].s_mm == pytest.approx(arm_mm, abs=0.3)
+    assert all(w.source == TACTILE and w.width_mm == pytest.approx(0.8) for w in branch)
+    # One touch's alone (the tactile network's false crack is one view's) is no branch.
+    assert tactile_branches(points, widths, np.zeros(len(points), int), pieces,
+                            CracksConfig()) == []
+    assert len(tactile_branches(points, widths, np.zeros(len(points), int), pieces,
+                                CracksConfig(branch_touches=1))) == 1
+
+
+def test_no_branch_from_a_wide_cracks_skeleton_a_short_spur_or_the_crack_beside():
+    """Skeleton points 1.2 mm off the centreline inside a 3 mm crack, a 1.5 mm spur (shorter
+    than ``min_branch_mm``) and the points of a neighbouring crack that has its own centreline
+    are no branch; with ``min_branch_mm`` below the spur's length, the spur is one."""
+    from drake_crack.tactile.cracks import tactile_branches
+
+    wide, wide_w = _line_points([0.0, 0.0012], [0.02, 0.0012], 0.003)
+    spur, spur_w = _line_points([0.0, -0.04], [0.0015, -0.04 - 0.0015], 0.0005)
+    beside, beside_w = _line_points([0.0, 0.01], [0.02, 0.01], 0.001)
+    points = np.vstack([wide, spur, beside])
+    widths = np.concatenate([wide_w, spur_w, beside_w])
+    pieces = [_piece([0.0, 0.0], [0.02, 0.0], 3.0), _piece([-0.01, -0.04], [0.01, -0.04], 0.5),
+              _piece([0.0, 0.01], [0.02, 0.01], 1.0)]
+    touch = np.zeros(len(points), int)
+    config = CracksConfig(branch_touches=1)
+    assert tactile_branches(points, widths, touch, pieces, config) == []
+    (found,) = tactile_branches(points, widths, touch, pieces,
+                                CracksConfig(branch_touches=1, min_branch_mm=1.0))
+    assert found[-1].s_mm == pytest.approx(1e3 * np.hypot(0.0015, 0.0015), abs=0.3)

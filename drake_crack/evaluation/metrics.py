@@ -266,7 +266,7 @@ def crack_scores(cracks, gt: dict, X_WS: RigidTransform) -> dict:
     fake_points, _, _ = _sampled(fake, X_WS)
     width_errors = []
     for crack in real:
-        for samples in crack.profiles.values():
+        for _, samples in crack.pieces:
             width_errors += _width_errors_mm(samples, real_truths, X_WS)
     length_errors = [100.0 * abs(float(lengths[on == j].sum()) - real_truths[j][2])
                      / real_truths[j][2] for j in matched]

@@ -158,7 +158,7 @@ def width_profile_plot(crack: dict, true_width_mm: np.ndarray, size=(640, 240)) 
     left, right, top, bottom = 56, 16, 28, 36
     image = np.full((h, w, 3), 255, np.uint8)
     profile = crack["width_profile"]
-    s = np.cumsum([0.0] + [max(b["s_mm"] - a["s_mm"], 0.0) if a["edge"] == b["edge"] else 0.0
+    s = np.cumsum([0.0] + [max(b["s_mm"] - a["s_mm"], 0.0) if a["piece"] == b["piece"] else 0.0
                            for a, b in zip(profile[:-1], profile[1:])])
     measured = np.array([p["width_mm"] for p in profile])
     top_mm = max(float(np.nanmax(np.concatenate([measured, true_width_mm, [0.1]]))) * 1.15, 0.1)
@@ -177,7 +177,7 @@ def width_profile_plot(crack: dict, true_width_mm: np.ndarray, size=(640, 240)) 
     cv2.putText(image, f"crack #{crack['id']}: width mm (green touched, grey vision, blue truth)",
                 (left, 18), cv2.FONT_HERSHEY_SIMPLEX, 0.45, (40, 40, 40), 1, cv2.LINE_AA)
     for k in range(len(profile) - 1):
-        if profile[k]["edge"] != profile[k + 1]["edge"]:
+        if profile[k]["piece"] != profile[k + 1]["piece"]:
             continue
         if len(true_width_mm) == len(profile) and np.isfinite(true_width_mm[k:k + 2]).all():
             cv2.line(image, to_px(s[k], true_width_mm[k]), to_px(s[k + 1], true_width_mm[k + 1]),

@@ -23,7 +23,10 @@ place the centreline but give no width, and neither do the steps of a branch ins
 skeleton's junction (``_junction_reach_m`` of a branch point) — such steps take the width of the
 nearest measured steps. Where a chain ends (a crack's end, not a junction) and the touches
 felt the crack go on past it — the visual mask often loses a crack's thin end — the crack is
-carried on as far as they felt it (``_extension``). Pure functions.
+carried on as far as they felt it (``_extension``). Where the touches felt an arm no chain
+follows — two arms a millimetre or two apart, one crack to the camera — and two touches felt it,
+it is a branch of the crack, profiled from the tactile centreline alone (``tactile_branches``).
+Pure functions.
 """
 
 from __future__ import annotations
@@ -34,6 +37,8 @@ import cv2
 import numpy as np
 from pydrake.math import RigidTransform
 from scipy.ndimage import uniform_filter1d
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components, dijkstra
 from scipy.spatial import cKDTree
 
 from drake_crack.scenario import CracksConfig
@@ -60,6 +65,15 @@ DENSE_STEP_M = 0.0001
 # chain's there: a spur of the tactile skeleton, or another branch crossing near a junction, does
 # not (their widths are the mask's corners and the other branch's).
 ALONG_CHAIN_DEG = 35.0
+# Tactile centreline points this close belong to one branch: a skeleton's points lie a gel
+# pixel (22 µm) apart, the same crack seen by two touches a robot repeatability apart.
+BRANCH_LINK_M = 0.0002
+# A branch leaves its crack's centreline at most this far back from where its points leave the
+# centreline's band: branch_offset_mm / sin(angle) for arms parting at 6° or more.
+FORK_REACH_M = 0.005
+# A branch is kept where ``branch_touches`` touches felt this share of its steps: the tactile
+# network's false crack near a junction is one view's, a real arm is under every view over it.
+BRANCH_SEEN_SHARE = 0.75
 
 
 @dataclass(frozen=True)
@@ -78,23 +92,28 @@ class Crack:
     felt: list[int] = field(default_factory=list)        # touch indices that felt it
     flat: list[int] = field(default_factory=list)        # touch indices that found it flat
     profiles: dict[int, list[WidthSample]] = field(default_factory=dict)   # per edge
+    # Branches the touches felt and the camera did not see (``tactile_branches``).
+    branches: list[list[WidthSample]] = field(default_factory=list)
 
     @property
     def touches(self) -> list[int]:
         return sorted(self.felt + self.flat)
 
     @property
+    def pieces(self) -> list[tuple[int | None, list[WidthSample]]]:
+        """The crack's centreline pieces in order: each edge's profile (its edge id), then the
+        branches only touch found (``None``)."""
+        return ([(e, self.profiles[e]) for e in self.edges if e in self.profiles]
+                + [(None, b) for b in self.branches])
+
+    @property
     def samples(self) -> list[WidthSample]:
-        return [w for e in self.edges for w in self.profiles.get(e, [])]
+        return [w for _, samples in self.pieces for w in samples]
 
     @property
     def length_mm(self) -> float:
-        total = 0.0
-        for samples in self.profiles.values():
-            if len(samples) > 1:
-                p = np.array([w.p_W for w in samples])
-                total += 1e3 * float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
-        return total
+        return 1e3 * sum(float(np.linalg.norm(np.diff(c, axis=0), axis=1).sum())
+                         for c in self.centrelines_W())
 
     def widths_mm(self, source: str | None = None) -> np.ndarray:
         return np.array([w.width_mm for w in self.samples if source in (None, w.source)])
@@ -115,8 +134,8 @@ class Crack:
         return float(w.mean()) if len(w) else float("nan")
 
     def centrelines_W(self) -> list[np.ndarray]:
-        return [np.array([w.p_W for w in self.profiles[e]]) for e in self.edges
-                if len(self.profiles.get(e, [])) > 1]
+        return [np.array([w.p_W for w in samples]) for _, samples in self.pieces
+                if len(samples) > 1]
 
 
 def _resample(points: np.ndarray, step_m: float) -> tuple[np.ndarray, np.ndarray]:
@@ -277,6 +296,112 @@ def _extension(end_W: np.ndarray, outward_W: np.ndarray, points_W: np.ndarray,
     return out
 
 
+def tactile_branches(points_W: np.ndarray, widths_m: np.ndarray, touch: np.ndarray,
+                     pieces: list[list[WidthSample]], config: CracksConfig
+                     ) -> list[list[WidthSample]]:
+    """Branches of a crack the touches felt and no centreline follows (the camera saw two arms a
+    millimetre or two apart as one crack), where ``branch_touches`` of the touches (``touch``:
+    each point's) felt it (``BRANCH_SEEN_SHARE``): the tactile centreline points outside every
+    centreline piece (``pieces``: of every crack — a view also sees the cracks beside the one it
+    was planned for) by more than ``branch_offset_mm`` or half the piece's width there
+    (skeleton points inside a wide crack are not another branch), linked into pieces (points within
+    ``BRANCH_LINK_M``) at least ``min_branch_mm`` long along themselves. Each is profiled every
+    ``profile_step_mm`` along its points' geodesic order (the median position and width of the
+    step's points; junction points, NaN widths, give none) and starts at its fork
+    (``_fork``: of its two ends, the one carried back the shorter way to a centreline), or else at the centreline point nearest its near end when that end is within
+    ``branch_offset_mm`` + 2 ``BRANCH_LINK_M`` of it."""
+    pieces = [p for p in pieces if len(p) > 1]
+    if not len(points_W) or not pieces:
+        return []
+    dense, half_width_m = [], []
+    for piece in pieces:
+        line, s_m = _resample(np.array([w.p_W for w in piece]), DENSE_STEP_M)
+        dense.append(line)
+        half_width_m.append(np.interp(1e3 * s_m, [w.s_mm - piece[0].s_mm for w in piece],
+                                      [w.width_mm / 2e3 for w in piece]))
+    dense, half_width_m = np.concatenate(dense), np.concatenate(half_width_m)
+    tree = cKDTree(dense)
+    offset = config.branch_offset_mm / 1e3
+    distance, nearest = tree.query(points_W)
+    far = np.nonzero(distance > np.maximum(offset, half_width_m[nearest]))[0]
+    if len(far) < 2:
+        return []
+    pairs = cKDTree(points_W[far]).query_pairs(BRANCH_LINK_M, output_type="ndarray")
+    length = np.linalg.norm(points_W[far][pairs[:, 0]] - points_W[far][pairs[:, 1]], axis=1)
+    graph = coo_matrix((np.maximum(length, 1e-9), (pairs[:, 0], pairs[:, 1])),
+                       shape=(len(far), len(far))).tocsr()
+    count, label = connected_components(graph, directed=False)
+    step = config.profile_step_mm / 1e3
+    branches = []
+    for c in range(count):
+        members = np.nonzero(label == c)[0]
+        if len(members) < 2:
+            continue
+        # The geodesic order from one extreme: from any member the farthest is an extreme.
+        reach = dijkstra(graph, directed=False, indices=members[0])
+        start = members[np.argmax(reach[members])]
+        s_m = dijkstra(graph, directed=False, indices=start)[members]
+        if s_m.max() < config.min_branch_mm / 1e3:
+            continue
+        p, w = points_W[far][members], widths_m[far][members]
+        which = (s_m / step).astype(int)
+        seen = np.mean([len(set(touch[far][members][which == b])) >= config.branch_touches
+                        for b in np.unique(which)])
+        if seen < BRANCH_SEEN_SHARE:
+            continue
+        steps = [(np.median(p[which == b], axis=0),
+                  np.nanmedian(w[which == b]) if np.isfinite(w[which == b]).mean() >= 0.5
+                  else np.nan) for b in np.unique(which)]
+        ends = [p[np.argmin(s_m)], p[np.argmax(s_m)]]
+        positions = [ends[0]] + [q for q, _ in steps] + [ends[1]]
+        widths = np.array([steps[0][1]] + [x for _, x in steps] + [steps[-1][1]])
+        if not np.isfinite(widths).any():
+            continue
+        finite = np.nonzero(np.isfinite(widths))[0]
+        widths = widths[finite[np.abs(np.arange(len(widths))[:, None] - finite).argmin(axis=1)]]
+        positions = np.array(positions)
+        forks = [_fork(positions, tree, dense), _fork(positions[::-1], tree, dense)]
+        if forks[1] is not None and (forks[0] is None or forks[1][1] < forks[0][1]):
+            positions, widths, forks = positions[::-1], widths[::-1], forks[::-1]
+        fork = forks[0][0] if forks[0] is not None else None
+        gap, nearest = tree.query(np.array([positions[0], positions[-1]]))
+        if fork is None and gap[1] < gap[0]:
+            positions, widths, gap, nearest = positions[::-1], widths[::-1], gap[::-1], \
+                nearest[::-1]
+        if fork is None and gap[0] <= offset + 2 * BRANCH_LINK_M:
+            fork = dense[nearest[0]]
+        if fork is not None:
+            positions, widths = np.vstack([fork, positions]), np.r_[widths[0], widths]
+        s_mm = 1e3 * np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(positions, axis=0),
+                                                                     axis=1))])
+        branches.append([WidthSample(round(float(a), 3), q, 1e3 * float(x), TACTILE)
+                         for a, q, x in zip(s_mm, positions, widths)])
+    return branches
+
+
+def _fork(branch_W: np.ndarray, tree: cKDTree, dense_W: np.ndarray
+          ) -> tuple[np.ndarray, float] | None:
+    """Where a branch (points in order) left the centreline at its first end: its first
+    ``EXTENSION_DIRECTION_M`` carried back up to ``FORK_REACH_M``, to the centreline point it
+    comes closest to in the first stretch within ``BRANCH_LINK_M`` of it, and how far back that
+    is (m); None if it comes within none."""
+    along = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(branch_W, axis=0), axis=1))])
+    back_W = branch_W[0] - branch_W[min(int(np.searchsorted(along, EXTENSION_DIRECTION_M)),
+                                        len(branch_W) - 1)]
+    if np.linalg.norm(back_W) <= 0:
+        return None
+    back_m = np.arange(0.0, FORK_REACH_M, DENSE_STEP_M)
+    distance, nearest = tree.query(branch_W[0] + np.outer(back_m, back_W / np.linalg.norm(back_W)))
+    hit = np.nonzero(distance <= BRANCH_LINK_M)[0]
+    if not len(hit):
+        return None
+    # The closest approach while it stays within reach: where arms parting at a small angle
+    # meet.
+    run = hit[:int(np.argmax(np.diff(np.r_[hit, -1]) != 1)) + 1]
+    i = int(run[np.argmin(distance[run])])
+    return dense_W[nearest[i]], float(back_m[i])
+
+
 def _nearest_edge(points_W: np.ndarray, chains_W: list[np.ndarray]) -> np.ndarray:
     """Per point, the index of the chain nearest it: near a junction a tactile point is its own
     branch's, not every branch's within reach."""
@@ -317,7 +442,7 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
     recon = report.reconstruction
     branches = {tuple(map(int, p)) for p, kind in plan.key_points if kind == KEY_BRANCH}
     crack_ends = {tuple(map(int, p)) for p, kind in plan.key_points if kind == KEY_END}
-    cracks = []
+    cracks, found = [], []
     for label in sorted(set(component.values())):
         edges = sorted(e for e, c in component.items() if c == label)
         crack = Crack(id=len(cracks), verdict=_verdict(edges, report.verdicts), edges=edges)
@@ -347,6 +472,10 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
             crack.profiles[e] = edge_profile(chain, widths, tactile_W[ours], tactile_width[ours],
                                              config, tangent_W[ours], at_branch, at_end)
         cracks.append(crack)
+        found.append((tactile_W, tactile_width, recon.centreline_touch[mine]))
+    explained = [samples for crack in cracks for _, samples in crack.pieces]
+    for crack, (tactile_W, tactile_width, touch) in zip(cracks, found):
+        crack.branches = tactile_branches(tactile_W, tactile_width, touch, explained, config)
     return cracks
 
 
@@ -366,9 +495,9 @@ def crack_record(crack: Crack, X_WS: RigidTransform, config: CracksConfig) -> di
         "width_source": crack.width_source,
         "max_width_mm": round(crack.max_width_mm, 3),
         "mean_width_mm": round(crack.mean_width_mm, 3),
-        "width_profile": [{"edge": e, "s_mm": w.s_mm, "width_mm": round(w.width_mm, 3),
-                           "source": w.source} for e in crack.edges
-                          for w in crack.profiles.get(e, [])],
+        "width_profile": [{"piece": k, "edge": e, "s_mm": w.s_mm,
+                           "width_mm": round(w.width_mm, 3), "source": w.source}
+                          for k, (e, samples) in enumerate(crack.pieces) for w in samples],
         "exposure": config.exposure, "tolerable_width_mm": tolerable,
     }
     if crack.verdict == REAL:
