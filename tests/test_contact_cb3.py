@@ -17,7 +17,7 @@ from drake_crack.motion.contact_detector import (FORCE_CAP, FORCE_THRESHOLD, GEL
 from drake_crack.scenario import (WRENCH_PRESET_MODELS, ContactDetectorConfig, MotionLimits,
                                   load_scenario)
 from drake_crack.station.gelsight import GEL_CONTACT_M, GELSIGHT
-from drake_crack.station.wrist_wrench import EstimateErrors, lag_step
+from drake_crack.station.wrist_wrench import NOISE_BLOCK_TICKS, EstimateErrors, TickNoise, lag_step
 
 ROOT = Path(__file__).resolve().parents[1]
 CB3 = WRENCH_PRESET_MODELS["cb3_estimated"]
@@ -251,3 +251,21 @@ def test_an_arm_that_never_stands_still_is_captured_after_the_settle_timeout():
     (record,), _ = _drive_sequencer([0.9], never_still=True)
     assert record.captured and not record.captured_still
     assert record.t_end_s - record.t_start_s >= 2 * SETTLE_TIMEOUT_S   # settle, then the dwell
+
+
+def test_the_white_noise_of_a_tick_is_the_same_whatever_order_ticks_are_asked_in():
+    ticks = np.arange(3 * NOISE_BLOCK_TICKS)
+    in_order, noise = [], TickNoise(5, 3, 6)
+    for k in ticks:
+        in_order.append(noise.at(k).copy())
+    in_order = np.array(in_order)
+    shuffled, noise = {}, TickNoise(5, 3, 6)
+    for k in np.random.default_rng(0).permutation(ticks):
+        shuffled[int(k)] = noise.at(k).copy()
+    np.testing.assert_array_equal(in_order, np.array([shuffled[int(k)] for k in ticks]))
+    assert abs(in_order.std() - 1.0) < 0.03 and abs(in_order.mean()) < 0.03
+    # Neighbouring ticks, and blocks, are independent draws; another seed is another sequence.
+    assert abs(np.corrcoef(in_order[:-1, 3], in_order[1:, 3])[0, 1]) < 0.05
+    assert not np.allclose(in_order[:NOISE_BLOCK_TICKS],
+                           in_order[NOISE_BLOCK_TICKS:2 * NOISE_BLOCK_TICKS])
+    assert not np.allclose(TickNoise(6, 3, 6).at(10), in_order[10])

@@ -100,9 +100,10 @@ class _State:
     still_since_s: float = float("nan")     # when the arm last came to stand still
     log: TouchLog = field(default_factory=TouchLog)
 
-    def __deepcopy__(self, memo):
-        # Drake clones abstract state every tick; nothing here is ever mutated in place.
-        return replace(self)
+    def __deepcopy__(self, memo) -> "_State":
+        # Drake clones abstract state every tick; frozen, and nothing in it is ever mutated in
+        # place, so a clone may share it.
+        return self
 
 
 def order_targets(targets: tuple[TouchTarget, ...], p_start_W: np.ndarray) -> tuple[int, ...]:
