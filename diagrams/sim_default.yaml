@@ -5,7 +5,7 @@
 # says otherwise. Every noise default is taken from the real hardware (see drake_crack/scenario.py).
 random_seed: 0
 plant_config:
-  time_step: 0.004                 # s; half the control period (drake_crack/scenario.py)
+  time_step: 0.008                 # s; the control period (drake_crack/scenario.py)
   contact_model: hydroelastic_with_fallback
   discrete_contact_approximation: sap
 structure:

@@ -525,7 +525,7 @@ class CracksConfig:
     branch_touches: int = 2
 
 
-PLANT_TIME_STEP_S = 0.004
+PLANT_TIME_STEP_S = 0.008
 
 
 @dataclass
@@ -533,9 +533,10 @@ class Scenario:
     """One inspection set-up. ``random_seed`` seeds every simulated noise source."""
 
     random_seed: int = 0
-    # The plant steps 4 ms, half the arm's 8 ms control period: SAP's implicit contact is stable
-    # at that step on the gel, and the presses and the reconstruction match 1 ms steps within
-    # their noise (BENCHMARKS.md, issue 21), at a third of the simulation's cost.
+    # The plant steps 8 ms, the arm's control period (as large as a step can be: the commands
+    # change every period): SAP's implicit contact is stable at that step on the gel, and the
+    # presses and the reconstruction match 4 ms and 1 ms steps within their noise (BENCHMARKS.md,
+    # issue 21), at a fifth of the 1 ms simulation's cost.
     plant_config: MultibodyPlantConfig = field(default_factory=lambda: MultibodyPlantConfig(
         time_step=PLANT_TIME_STEP_S, contact_model="hydroelastic_with_fallback",
         discrete_contact_approximation="sap"))
@@ -812,6 +813,12 @@ def validate(scenario: Scenario) -> Scenario:
                                 f"{arm.control_period_s}")
         _at_least(arm.repeatability_m, "arm.repeatability_m", 0.0, strict=False)
         _check_wrench_noise(arm.wrench_noise)
+        # The controllers hold a command for a period: a plant stepping over several would skip
+        # commands.
+        step = s.plant_config.time_step
+        if not (np.isfinite(step) and 0 < step <= arm.control_period_s + 1e-12):
+            raise ScenarioError(f"plant_config.time_step: must be in (0, arm.control_period_s = "
+                                f"{arm.control_period_s:g}], got {step}")
     else:
         _check_real_arm(arm)
         if arm.controller == "cb3" and s.contact_detector.signal == "force":

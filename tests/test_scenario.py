@@ -64,6 +64,10 @@ def test_yaml_values_override_defaults():
     ("cracks:\n  tolerable_width_mm: {dry_air: 0.0}",
      "cracks.tolerable_width_mm.dry_air: must be > 0, got 0.0"),
     ("cracks:\n  profile_step_mm: 0", "cracks.profile_step_mm: must be > 0"),
+    ("cracks:\n  branch_touches: 0", "cracks.branch_touches: must be an integer >= 1, got 0"),
+    ("cracks:\n  min_branch_mm: -1.0", "cracks.min_branch_mm: must be > 0, got -1.0"),
+    ("plant_config:\n  time_step: 0.016",
+     "plant_config.time_step: must be in (0, arm.control_period_s = 0.008], got 0.016"),
 ])
 def test_bad_scenarios_fail_naming_the_key(text, message):
     with pytest.raises(ScenarioError) as error:
