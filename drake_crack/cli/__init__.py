@@ -90,10 +90,13 @@ def _make_dataset(args) -> int:
               f"{Path(out).resolve()}" + (f"; failed: {'; '.join(summary['failed'])}"
                                           if summary["failed"] else ""))
     else:
-        from drake_crack.tactile.dataset import TactileDatasetParams, make_tactile_dataset
+        from dataclasses import replace
 
-        params = TactileDatasetParams() if args.n is None else TactileDatasetParams(
-            structures=args.n)
+        from drake_crack.tactile.dataset import VARIED, TactileDatasetParams, make_tactile_dataset
+
+        params = VARIED if args.sensor_variation else TactileDatasetParams()
+        if args.n is not None:
+            params = replace(params, structures=args.n)
         out = make_tactile_dataset(args.out, params, workers=_workers(args),
                                    ray_address=args.ray_address)
         failed = json.loads((Path(out) / "dataset.json").read_text())["failed"]
@@ -326,6 +329,10 @@ def build_parser() -> argparse.ArgumentParser:
                    help="seed of sample 0 (default 100000; the default structures' seeds 1-21 "
                         "are refused)")
     p.add_argument("--scenario", default=None, help="base scenario YAML")
+    p.add_argument("--sensor-variation", action="store_true",
+                   help="tactile: a real sensor's variations (LEDs, background, markers, wear, "
+                        "exposure, JPEG; tilted presses over the force range), with each image's "
+                        "no-contact reference frame")
     _add_sweep_arguments(p, "samples (vision) or structures (tactile) rendered")
     p.set_defaults(func=_make_dataset)
 

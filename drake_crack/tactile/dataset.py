@@ -24,7 +24,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
-from pydrake.math import RigidTransform, RotationMatrix
+from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
 from drake_crack.scenario import load_scenario
@@ -34,6 +34,8 @@ from drake_crack.structures.spec import random_spec
 from drake_crack.sweep import run_jobs
 from drake_crack.tactile.probe import KinematicProbe
 from drake_crack.station.gelsight_image import TactileRenderer
+from drake_crack.station.gelsight_variation import (SensorVariationConfig, draw_frame, draw_unit,
+                                                    reference_frame, render_varied)
 
 FIRST_SEED = 200_000
 
@@ -50,11 +52,27 @@ class TactileDatasetParams:
     edge_offset_m: tuple[float, float] = (-0.004, 0.002)   # view centre from the edge, inward −
     grid_overlap: float = 0.0
     yaw_deg: tuple[float, ...] = (0.0, 60.0, 120.0)
+    # A real sensor's variations (``station.gelsight_variation``): one sensor unit per structure,
+    # a frame's variations per touch, and its no-contact reference frame in ``references/``.
+    # None: every image from the one default sensor, as the shipped model was trained.
+    variation: SensorVariationConfig | None = None
+    tilt_deg: float = 0.0                 # presses tilted up to this about the pad's x and y
 
 
-def _write(folder: Path, stem: str, image: np.ndarray, mask: np.ndarray, meta: dict) -> None:
-    for sub in ("images", "masks", "meta"):
+# The data set with a real sensor's variations (issue 22): presses across the detector's force
+# range (0.1-0.8 mm of gel: about 2-16 N) and tilted by up to 3°, the arm's guarded press on a
+# surface the camera saw a few degrees off.
+VARIED = TactileDatasetParams(press_depth_m=(0.0001, 0.0008), variation=SensorVariationConfig(),
+                              tilt_deg=3.0)
+
+
+def _write(folder: Path, stem: str, image: np.ndarray, mask: np.ndarray, meta: dict,
+           reference: np.ndarray | None = None) -> None:
+    for sub in ("images", "masks", "meta") + (("references",) if reference is not None else ()):
         (folder / sub).mkdir(parents=True, exist_ok=True)
+    if reference is not None:
+        cv2.imwrite(str(folder / "references" / f"{stem}.png"),
+                    cv2.cvtColor(reference, cv2.COLOR_RGB2BGR))
     cv2.imwrite(str(folder / "images" / f"{stem}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     cv2.imwrite(str(folder / "masks" / f"{stem}.png"), mask.astype(np.uint8) * 255)
     tmp = folder / "meta" / f"{stem}.tmp"
@@ -94,6 +112,11 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
         # Pressing: the pad face goes ``depth`` past the surface along its own z.
         X_WF = target.X_WF @ RigidTransform(RotationMatrix.MakeZRotation(yaw_jitter),
                                             [0.0, 0.0, depth])
+        if params.tilt_deg > 0:
+            # Its own generator: the data set without tilt draws exactly as before.
+            tilt = np.deg2rad(np.random.default_rng([seed, i, 0x711]).uniform(
+                -params.tilt_deg, params.tilt_deg, 2))
+            X_WF = X_WF @ RigidTransform(RollPitchYaw(tilt[0], tilt[1], 0.0), np.zeros(3))
         X_WC = probe.place(X_WF)
         if X_WC is None:
             continue
@@ -107,12 +130,28 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
               [candidates[False][j] for j in rng.choice(len(candidates[False]), n_empty,
                                                           replace=False)])
     chosen += _edge_touches(probe, spec, gaps, K, shape, rng, params, start=len(targets))
+    unit = None
+    if params.variation is not None:
+        # One sensor unit per structure: a structure's touches are one sensor's, as on a robot.
+        unit = draw_unit(params.variation, np.random.default_rng([seed, 0x5E5]),
+                         renderer.geometry, renderer.params)
+        renderer = TactileRenderer(unit.render, renderer.geometry, seed=seed)
     for i, X_WF, depth, mask in chosen:
         probe.place(X_WF)
-        image = renderer.render(probe.height_map(), np.random.default_rng([seed, i]))
-        _write(folder, f"{seed}_{i:03d}", image, mask,
-               {"structure_seed": seed, "touch": i, "press_depth_m": depth,
-                "crack_fraction": float(mask.mean()), "X_WF": X_WF.GetAsMatrix4().tolist()})
+        noise = np.random.default_rng([seed, i])
+        meta = {"structure_seed": seed, "touch": i, "press_depth_m": depth,
+                "crack_fraction": float(mask.mean()), "X_WF": X_WF.GetAsMatrix4().tolist()}
+        if unit is None:
+            _write(folder, f"{seed}_{i:03d}", renderer.render(probe.height_map(), noise), mask,
+                   meta)
+            continue
+        frame = draw_frame(params.variation, np.random.default_rng([seed, i, 0xF2]),
+                           renderer.geometry)
+        image = render_varied(renderer, unit, frame, probe.height_map(), noise)
+        reference = reference_frame(renderer, unit, frame, np.random.default_rng([seed, i, 0x2EF]))
+        meta.update(markers=bool(len(unit.markers_px)), dent=unit.dent is not None,
+                    jpeg_quality=frame.jpeg_quality, exposure=frame.exposure)
+        _write(folder, f"{seed}_{i:03d}", image, mask, meta, reference)
     kept = len(chosen)
     done_marker.parent.mkdir(parents=True, exist_ok=True)
     done_marker.write_text(str(kept))

@@ -15,7 +15,7 @@ from tqdm import tqdm
 from drake_crack.tactile.dataset import TactileDatasetParams, make_tactile_dataset
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
 from drake_crack.vision import metrics
-from drake_crack.vision.data import find_pairs
+from drake_crack.vision.data import find_pairs, read_reference
 from drake_crack.vision.evaluate import overlay
 
 
@@ -47,7 +47,8 @@ def evaluate_tactile(weights: str | Path = DEFAULT_TACTILE_WEIGHTS,
                                                             unit="img")):
         rgb = cv2.cvtColor(cv2.imread(str(image_path)), cv2.COLOR_BGR2RGB)
         truth = cv2.imread(str(mask_path), cv2.IMREAD_GRAYSCALE) > 0
-        pred = segmentation.segment(rgb)
+        pred = segmentation.segment(rgb, read_reference(test, stem)
+                                    if segmentation.input == "difference" else None)
         preds.append(pred.ravel())
         truths.append(truth.ravel())
         per_image.append({"stem": stem, "iou": metrics.iou(pred, truth),

@@ -18,6 +18,8 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_crack.motion.touch_log import TouchLog
 from drake_crack.paths import MODELS_DIR
+from drake_crack.station.gelsight_variation import difference_image
+from drake_crack.vision.errors import WeightsError
 from drake_crack.vision.model import load_weights, predict_probability, resolve_precision
 
 DEFAULT_TACTILE_WEIGHTS = MODELS_DIR / "weights" / "tactile_default.safetensors"
@@ -51,11 +53,23 @@ class TactileSegmentation:
             model, config, _ = load_weights(weights_path, "tactile")
             input_scale = config.input_scale
             threshold = config.threshold if threshold is None else threshold
+            self.input = config.input
+        else:
+            self.input = "rgb"
         self.model, self.input_scale = model, input_scale
         self.threshold = 0.5 if threshold is None else threshold
         self.autocast = resolve_precision(precision)
+        self.weights = Path(weights_path)
 
-    def segment(self, image: np.ndarray) -> np.ndarray:
+    def segment(self, image: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
+        """The crack mask of one frame; ``reference``, the sensor's no-contact frame, is needed
+        by a model whose card says ``input: difference`` (and unused otherwise)."""
+        if self.input == "difference":
+            if reference is None:
+                raise WeightsError(f"{self.weights.name}: reads difference images (its card: "
+                                   "input difference) and was given a raw frame without the "
+                                   "sensor's no-contact reference frame")
+            image = difference_image(image, reference)
         probability = predict_probability(self.model, image, self.autocast, self.input_scale)
         return probability > self.threshold
 
@@ -77,6 +91,12 @@ class TactileCrackSegmenter(LeafSystem):
     def __init__(self, segmentation: TactileSegmentation, period_s: float,
                  frame_shape: tuple[int, int, int] = (480, 640, 3), background: bool = False):
         super().__init__()
+        if segmentation.input != "rgb":
+            # Checked when the Diagram is built, not at the first touch.
+            raise WeightsError(f"{segmentation.weights.name}: reads {segmentation.input} "
+                               "images (its card), and the inspection Diagram carries no "
+                               "no-contact reference frame of the GelSight: use a model whose "
+                               "card says input rgb")
         self._segmentation = segmentation
         self._frame_shape = tuple(frame_shape)
         self._worker = ThreadPoolExecutor(max_workers=1) if background else None

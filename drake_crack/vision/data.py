@@ -73,6 +73,17 @@ def load_sample(stem: str, image_path: Path, mask_path: Path, meta_dir: Path | N
     return Sample(stem, np.ascontiguousarray(rgb), mask > 0)
 
 
+def read_reference(root: Path, stem: str) -> np.ndarray:
+    """The no-contact reference frame (RGB) of image ``stem`` of a data set folder
+    (``references/<stem>.png``, as ``make-dataset tactile --sensor-variation`` writes)."""
+    path = Path(root) / "references" / f"{stem}.png"
+    frame = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if frame is None:
+        raise DatasetError(f"{path}: no reference frame (a model reading difference images needs "
+                           "one per image: make-dataset tactile --sensor-variation writes them)")
+    return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+
+
 def load_folder(images_dir: str | Path, masks_dir: str | Path,
                 meta_dir: str | Path | None = None, stems: set[str] | None = None
                 ) -> list[Sample]:

@@ -48,6 +48,10 @@ class SegmentationModelConfig:
     # from the real photos' (``threshold``): the two domains' probabilities differ, and one
     # threshold cannot suit both. None: ``threshold`` for both.
     rendered_threshold: Optional[float] = None
+    # What the network reads: "rgb", the frame itself, or "difference", the frame against the
+    # sensor's no-contact reference frame (``station.gelsight_variation.difference_image``) —
+    # tactile models only; the card says which, and the segmenter refuses a frame without one.
+    input: str = "rgb"
 
     def threshold_for(self, rendered: bool) -> float:
         """The mask threshold for a rendered (simulated) camera's images or a real camera's."""
@@ -84,6 +88,9 @@ def save_weights(model: torch.nn.Module, config: SegmentationModelConfig, path: 
     return path
 
 
+MODEL_INPUTS = ("rgb", "difference")
+
+
 def load_weights(path: str | Path, kind: str) -> tuple[torch.nn.Module, SegmentationModelConfig,
                                                         dict]:
     """Rebuilds a model from a weights file (eval mode, float32)."""
@@ -102,6 +109,8 @@ def load_weights(path: str | Path, kind: str) -> tuple[torch.nn.Module, Segmenta
         raise WeightsError(f"{path}: holds '{metadata.get('kind')}' weights, expected '{kind}'")
     try:
         config = SegmentationModelConfig(**json.loads(metadata["config"]))
+        if config.input not in MODEL_INPUTS:
+            raise ValueError(f"input must be one of {MODEL_INPUTS}, got {config.input!r}")
         model = build_model(config)
         state = {k: v.to(model.state_dict()[k].dtype) for k, v in tensors.items()}
         model.load_state_dict(state)

@@ -40,11 +40,13 @@ from tqdm import tqdm
 from drake_crack.errors import InputError, writable_folder
 from drake_crack.typed_yaml import load_typed
 
+from drake_crack.station.gelsight_variation import difference_image
 from drake_crack.vision import metrics
 from drake_crack.vision.data import (CropConfig, CropSampler, Sample, crop_config_problem,
-                                     load_folder, rescale, split_by_stem)
-from drake_crack.vision.model import (SegmentationModelConfig, build_model, load_weights,
-                                      predict_probability, resolve_precision, save_weights)
+                                     load_folder, read_reference, rescale, split_by_stem)
+from drake_crack.vision.model import (MODEL_INPUTS, SegmentationModelConfig, build_model,
+                                      load_weights, predict_probability, resolve_precision,
+                                      save_weights)
 
 
 @dataclass
@@ -113,6 +115,10 @@ def _config_problem(config: TrainConfig) -> str:
         return f"tolerance_px: must be >= 0, got {config.tolerance_px}"
     if not config.sources:
         return "sources: give at least one data source"
+    if config.model.input not in MODEL_INPUTS:
+        return f"model.input: must be one of {MODEL_INPUTS}, got {config.model.input!r}"
+    if config.model.input == "difference" and config.kind != "tactile":
+        return "model.input: difference (against a no-contact reference frame) is for tactile"
     names = [s.name for s in config.sources]
     for k, source in enumerate(config.sources):
         where = f"sources[{k}]"
@@ -131,20 +137,27 @@ def _config_problem(config: TrainConfig) -> str:
     return crop_config_problem(config.crop)
 
 
-def load_source(source: DataSource) -> list[Sample]:
-    """A source's samples (a generated data set's meta/ crops them to the part)."""
+def load_source(source: DataSource, model_input: str = "rgb") -> list[Sample]:
+    """A source's samples (a generated data set's meta/ crops them to the part); for a model
+    reading ``difference`` images, each image against its ``references/`` frame."""
     if source.data_dir:
         root = Path(source.data_dir)
         meta = root / "meta"
-        return load_folder(root / "images", root / "masks", meta if meta.is_dir() else None)
-    return load_folder(source.images_dir, source.masks_dir)
+        samples = load_folder(root / "images", root / "masks", meta if meta.is_dir() else None)
+    else:
+        root = Path(source.images_dir).parent
+        samples = load_folder(source.images_dir, source.masks_dir)
+    if model_input == "difference":
+        samples = [Sample(s.stem, difference_image(s.rgb, read_reference(root, s.stem)), s.mask)
+                   for s in samples]
+    return samples
 
 
 def split_sources(config: TrainConfig) -> dict[str, tuple[list[Sample], list[Sample]]]:
     """Every source's (train, validation) samples, split by stem with ``config.seed``."""
     split = {}
     for source in config.sources:
-        samples = load_source(source)
+        samples = load_source(source, config.model.input)
         if config.model.input_scale != 1.0:
             samples = [rescale(s, config.model.input_scale) for s in samples]
         split[source.name] = split_by_stem(samples, source.val_fraction, config.seed)

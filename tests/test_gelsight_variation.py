@@ -1,0 +1,147 @@
+"""A real sensor's variations on synthesised GelSight frames (``station.gelsight_variation``), the
+data set that carries them, and models that read difference images."""
+
+import json
+from dataclasses import replace
+
+import cv2
+import numpy as np
+import pytest
+
+from drake_crack.station.gelsight import GELSIGHT
+from drake_crack.station.gelsight_image import TactileRenderer
+from drake_crack.station.gelsight_variation import (NO_VARIATION, FrameVariation,
+                                                    SensorVariationConfig, difference_image,
+                                                    draw_frame, draw_unit, finish,
+                                                    marker_centres_px, reference_frame,
+                                                    render_varied)
+
+SHAPE = (GELSIGHT.image_height_px, GELSIGHT.image_width_px)
+
+
+def _pressed() -> np.ndarray:
+    """A flat press with a 1 mm gap across the view."""
+    h = np.full(SHAPE, 3e-4, np.float32)
+    h[220:265] = 0.0
+    return h
+
+
+def _frame_of(config: SensorVariationConfig, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed)
+    unit = draw_unit(config, rng)
+    frame = draw_frame(config, rng)
+    return render_varied(TactileRenderer(unit.render, seed=seed), unit, frame, _pressed(),
+                         np.random.default_rng([seed, 1]))
+
+
+def test_every_variation_is_reproducible_from_its_seed():
+    everything = SensorVariationConfig(marker_share=1.0, wear_share=1.0, dent_share=1.0,
+                                       jpeg_share=1.0)
+    first, again, other = (_frame_of(everything, s) for s in (3, 3, 4))
+    np.testing.assert_array_equal(first, again)
+    assert np.abs(first.astype(int) - other).mean() > 2.0
+
+
+@pytest.mark.parametrize("switch", ["markers", "wear", "jpeg", "exposure", "leds", "background"])
+def test_each_variation_switches_off(switch):
+    """With everything off the frame is the plain renderer's; switching one on changes it, and
+    its draw says it is there."""
+    on = {"markers": dict(marker_share=1.0), "wear": dict(wear_share=1.0, dent_share=1.0),
+          "jpeg": dict(jpeg_share=1.0), "exposure": dict(exposure=(0.7, 0.8), white_balance=0.1),
+          "leds": dict(led_color_jitter=0.2, led_intensity=(0.6, 0.8)),
+          "background": dict(background_gain=0.15)}[switch]
+    plain = TactileRenderer(seed=5).render(_pressed(), np.random.default_rng([5, 1]))
+    np.testing.assert_array_equal(_frame_of(NO_VARIATION, 5), plain)
+    config = replace(NO_VARIATION, **on)
+    rng = np.random.default_rng(5)
+    unit, frame = draw_unit(config, rng), draw_frame(config, rng)
+    present = {"markers": len(unit.markers_px) > 0,
+               "wear": bool(np.abs(unit.wear).max() > 0) and unit.dent is not None,
+               "jpeg": frame.jpeg_quality is not None, "exposure": frame.exposure < 0.81,
+               "leds": unit.render.light_colors != TactileRenderer().params.light_colors,
+               "background": float(np.ptp(unit.background)) > 0.01}[switch]
+    assert present
+    assert np.abs(_frame_of(config, 5).astype(int) - plain).max() > 10
+
+
+def _dot_centroids(image: np.ndarray) -> np.ndarray:
+    dark = (cv2.cvtColor(image, cv2.COLOR_RGB2GRAY) < 60).astype(np.uint8)
+    n, _, stats, centroids = cv2.connectedComponentsWithStats(dark)
+    keep = [k for k in range(1, n) if stats[k, cv2.CC_STAT_AREA] > 4
+            and 20 < centroids[k, 0] < SHAPE[1] - 20 and 20 < centroids[k, 1] < SHAPE[0] - 20]
+    return centroids[keep]
+
+
+def test_marker_dots_move_with_a_shear_applied_to_the_gel():
+    config = replace(NO_VARIATION, marker_share=1.0)
+    unit = draw_unit(config, np.random.default_rng(2))
+    grey = np.full(SHAPE + (3,), 170, np.uint8)
+    rest = FrameVariation((0.0, 0.0), 0.0, 1.0, (1.0, 1.0, 1.0), None)
+    sheared = replace(rest, shear_px=(4.5, -3.0))
+    before, after = (_dot_centroids(finish(grey, unit, f)) for f in (rest, sheared))
+    assert len(before) > 50
+    # Each dot's nearest dot after the shear is it, moved by the shear (to a tenth of a pixel).
+    moved = before + [4.5, -3.0]
+    nearest = np.linalg.norm(after[None] - moved[:, None], axis=2).min(axis=1)
+    assert np.median(nearest) < 0.1 and np.percentile(nearest, 95) < 0.3
+    np.testing.assert_allclose(marker_centres_px(unit, sheared) - marker_centres_px(unit, rest),
+                               np.tile([4.5, -3.0], (len(unit.markers_px), 1)))
+
+
+def test_the_difference_against_the_reference_frame_keeps_the_crack_and_drops_the_sensor():
+    """The same press on two differently built sensors: their raw frames differ far more than
+    their difference images, and the gap stands out in the difference."""
+    frames = []
+    for seed in (11, 12):
+        config = replace(SensorVariationConfig(), marker_share=0.0, jpeg_share=0.0)
+        rng = np.random.default_rng(seed)
+        unit, frame = draw_unit(config, rng), draw_frame(config, rng)
+        renderer = TactileRenderer(unit.render, seed=seed)
+        image = render_varied(renderer, unit, frame, _pressed(), np.random.default_rng(seed))
+        reference = reference_frame(renderer, unit, frame, np.random.default_rng([seed, 2]))
+        frames.append((image, difference_image(image, reference)))
+    raw = np.abs(frames[0][0].astype(int) - frames[1][0]).mean()
+    diff = np.abs(frames[0][1].astype(int) - frames[1][1]).mean()
+    assert diff < raw / 2
+    gap = np.abs(frames[0][1][225:260].astype(int) - 128).mean()
+    flat = np.abs(frames[0][1][60:160].astype(int) - 128).mean()
+    assert gap > 4 * flat
+    with pytest.raises(ValueError):
+        difference_image(frames[0][0], frames[0][0][:10])
+
+
+def test_a_difference_image_model_refuses_a_raw_frame(tmp_path):
+    from drake_crack.tactile.segmenter import TactileCrackSegmenter, TactileSegmentation
+    from drake_crack.vision.errors import WeightsError
+    from drake_crack.vision.model import SegmentationModelConfig, build_model, save_weights
+
+    config = SegmentationModelConfig(input="difference", input_scale=0.25)
+    path = save_weights(build_model(config), config, tmp_path / "diff.safetensors", "tactile")
+    segmentation = TactileSegmentation(path)
+    frame = np.full(SHAPE + (3,), 120, np.uint8)
+    with pytest.raises(WeightsError, match="reads difference images"):
+        segmentation.segment(frame)
+    assert segmentation.segment(frame, frame).shape == SHAPE
+    with pytest.raises(WeightsError, match="no-contact reference frame"):
+        TactileCrackSegmenter(segmentation, 0.008)
+    bad = replace(config, input="depth")
+    save_weights(build_model(config), bad, tmp_path / "bad.safetensors", "tactile")
+    with pytest.raises(WeightsError, match="input must be one of"):
+        TactileSegmentation(tmp_path / "bad.safetensors")
+
+
+def test_the_varied_data_set_splits_by_structure_and_writes_each_images_reference(tmp_path):
+    from drake_crack.tactile.dataset import VARIED, make_tactile_dataset
+
+    params = replace(VARIED, structures=2, touches_per_structure=3, edge_touches=1)
+    out = make_tactile_dataset(tmp_path / "tactile", params)
+    seeds = {}
+    for side in ("train", "test"):
+        stems = sorted(p.stem for p in (out / side / "images").iterdir())
+        assert stems and all((out / side / "references" / f"{s}.png").exists() for s in stems)
+        seeds[side] = {json.loads((out / side / "meta" / f"{s}.json").read_text())
+                       ["structure_seed"] for s in stems}
+        assert seeds[side] == {int(s.split("_")[0]) for s in stems}
+    assert seeds["train"] and seeds["test"] and not seeds["train"] & seeds["test"]
+    summary = json.loads((out / "dataset.json").read_text())
+    assert summary["params"]["variation"]["marker_share"] == VARIED.variation.marker_share
