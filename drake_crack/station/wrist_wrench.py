@@ -141,7 +141,7 @@ class WristWrenchSensor(LeafSystem):
         m, t = self._model, context.get_time()
         wrench = (np.array(context.get_discrete_state(self._lagged).get_value())
                   if m.lag_s > 0.0 else np.array(self._true_port.Eval(context)))
-        # Small: the tick a time between ticks belongs to, against rounding.
+        # The tick this time belongs to (the value holds between ticks); 1e-6 absorbs rounding.
         wrench += self._sigma * self._noise.at(np.floor(t / self._period_s + 1e-6))
         wrench[3:] += (self._errors.constant_N + self._errors.pose_offset_N(self._q.Eval(context))
                        + self._errors.drift_N(t))
