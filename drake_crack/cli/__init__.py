@@ -331,7 +331,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--scenario", default=None, help="base scenario YAML")
     p.add_argument("--sensor-variation", action="store_true",
                    help="tactile: a real sensor's variations (LEDs, background, markers, wear, "
-                        "exposure, JPEG; tilted presses over the force range), with each image's "
+                        "exposure, JPEG; deeper, shallower and tilted presses), with each image's "
                         "no-contact reference frame")
     _add_sweep_arguments(p, "samples (vision) or structures (tactile) rendered")
     p.set_defaults(func=_make_dataset)

@@ -59,9 +59,9 @@ class TactileDatasetParams:
     tilt_deg: float = 0.0                 # presses tilted up to this about the pad's x and y
 
 
-# The data set with a real sensor's variations (issue 22): presses across the detector's force
-# range (0.1-0.8 mm of gel: about 2-16 N) and tilted by up to 3°, the arm's guarded press on a
-# surface the camera saw a few degrees off.
+# The data set with a real sensor's variations (issue 22): presses shallower and deeper than the
+# plain set's (0.1-0.8 mm of gel against 0.15-0.6; the force each gives is not measured here) and
+# tilted by up to 3°, the arm's guarded press on a surface the camera saw a few degrees off.
 VARIED = TactileDatasetParams(press_depth_m=(0.0001, 0.0008), variation=SensorVariationConfig(),
                               tilt_deg=3.0)
 
