@@ -535,8 +535,8 @@ class Scenario:
     random_seed: int = 0
     # The plant steps 8 ms, the arm's control period (as large as a step can be: the commands
     # change every period): SAP's implicit contact is stable at that step on the gel, and the
-    # presses and the reconstruction match 4 ms and 1 ms steps within their noise (BENCHMARKS.md,
-    # issue 21), at a fifth of the 1 ms simulation's cost.
+    # presses and the reconstruction match the 4 ms step's within their noise, as 4 ms matched
+    # 1 ms (BENCHMARKS.md, issue 21); the loop runs 1.4× as fast as at 4 ms.
     plant_config: MultibodyPlantConfig = field(default_factory=lambda: MultibodyPlantConfig(
         time_step=PLANT_TIME_STEP_S, contact_model="hydroelastic_with_fallback",
         discrete_contact_approximation="sap"))

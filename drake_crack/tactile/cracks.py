@@ -307,9 +307,10 @@ def tactile_branches(points_W: np.ndarray, widths_m: np.ndarray, touch: np.ndarr
     (skeleton points inside a wide crack are not another branch), linked into pieces (points within
     ``BRANCH_LINK_M``) at least ``min_branch_mm`` long along themselves. Each is profiled every
     ``profile_step_mm`` along its points' geodesic order (the median position and width of the
-    step's points; junction points, NaN widths, give none) and starts at its fork
-    (``_fork``: of its two ends, the one carried back the shorter way to a centreline), or else at the centreline point nearest its near end when that end is within
-    ``branch_offset_mm`` + 2 ``BRANCH_LINK_M`` of it."""
+    step's points; junction points, NaN widths, give none) and starts at its fork (``_fork``:
+    of its two ends, the one carried back the shorter way to a centreline), or else at the
+    centreline point nearest its near end when that end is within ``branch_offset_mm`` +
+    2 ``BRANCH_LINK_M`` of it."""
     pieces = [p for p in pieces if len(p) > 1]
     if not len(points_W) or not pieces:
         return []
@@ -343,9 +344,9 @@ def tactile_branches(points_W: np.ndarray, widths_m: np.ndarray, touch: np.ndarr
         s_m = dijkstra(graph, directed=False, indices=start)[members]
         if s_m.max() < config.min_branch_mm / 1e3:
             continue
-        p, w = points_W[far][members], widths_m[far][members]
+        p, w, by = points_W[far][members], widths_m[far][members], touch[far][members]
         which = (s_m / step).astype(int)
-        seen = np.mean([len(set(touch[far][members][which == b])) >= config.branch_touches
+        seen = np.mean([len(set(by[which == b])) >= config.branch_touches
                         for b in np.unique(which)])
         if seen < BRANCH_SEEN_SHARE:
             continue
