@@ -93,7 +93,9 @@ def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
         TactileSegmentation(tactile_weights), scenario.arm.control_period_s,
         (GELSIGHT.image_height_px, GELSIGHT.image_width_px, 3),
         background=True))
-    builder.Connect(sequencer.GetOutputPort("touch_log"), tactile.get_input_port())
+    builder.Connect(sequencer.GetOutputPort("touch_log"), tactile.GetInputPort("touch_log"))
+    builder.Connect(station.GetOutputPort("gelsight.reference_image"),
+                    tactile.GetInputPort("gelsight_reference"))
     reconstructor = builder.AddNamedSystem("tactile_reconstructor",
                                            TactileReconstructor())
     builder.Connect(planner.GetOutputPort("contact_plan"),

@@ -164,7 +164,8 @@ class GelSightWebcamSystem(LeafSystem):
     webcam frame), which never waits for the webcam; the output is a pure read of the state.
     Output ``gelsight.contact_fraction`` (1,): the share of the view changed from the reference
     frame taken at initialisation (the pad must be in the air then; taking it is the only read
-    the Diagram waits for, before the arm moves)."""
+    the Diagram waits for, before the arm moves). Output ``gelsight.reference_image``: that
+    reference frame (blank until initialisation)."""
 
     def __init__(self, webcam: GelSightWebcam, period_s: float | None = None):
         super().__init__()
@@ -174,6 +175,7 @@ class GelSightWebcamSystem(LeafSystem):
             period_s = 1.0 / webcam.settings.fps
         blank = np.zeros((webcam.settings.height, webcam.settings.width, 3), np.uint8)
         self._frame = self.DeclareAbstractState(AbstractValue.Make(blank))
+        self._reference = self.DeclareAbstractState(AbstractValue.Make(blank))
         self._contact_fraction = self.DeclareDiscreteState(1)
         self.DeclareInitializationUnrestrictedUpdateEvent(self._initialise)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._read)
@@ -181,12 +183,17 @@ class GelSightWebcamSystem(LeafSystem):
             "gelsight.image", lambda: AbstractValue.Make(blank),
             lambda context, output: output.set_value(
                 context.get_abstract_state(self._frame).get_value()))
+        self.DeclareAbstractOutputPort(
+            "gelsight.reference_image", lambda: AbstractValue.Make(blank),
+            lambda context, output: output.set_value(
+                context.get_abstract_state(self._reference).get_value()))
         self.DeclareStateOutputPort("gelsight.contact_fraction", self._contact_fraction)
 
     def _initialise(self, context, state) -> EventStatus:
         self.grabber.stop()
         frame = self._webcam.take_reference()
         state.get_mutable_abstract_state(self._frame).set_value(frame.copy())
+        state.get_mutable_abstract_state(self._reference).set_value(frame.copy())
         state.get_mutable_discrete_state(self._contact_fraction).set_value([0.0])
         self.grabber = FrameGrabber(self._webcam)
         self.grabber.start()

@@ -111,7 +111,7 @@ def test_the_difference_against_the_reference_frame_keeps_the_crack_and_drops_th
 
 
 def test_a_difference_image_model_refuses_a_raw_frame(tmp_path):
-    from drake_crack.tactile.segmenter import TactileCrackSegmenter, TactileSegmentation
+    from drake_crack.tactile.segmenter import TactileSegmentation
     from drake_crack.vision.errors import WeightsError
     from drake_crack.vision.model import SegmentationModelConfig, build_model, save_weights
 
@@ -122,18 +122,18 @@ def test_a_difference_image_model_refuses_a_raw_frame(tmp_path):
     with pytest.raises(WeightsError, match="reads difference images"):
         segmentation.segment(frame)
     assert segmentation.segment(frame, frame).shape == SHAPE
-    with pytest.raises(WeightsError, match="no-contact reference frame"):
-        TactileCrackSegmenter(segmentation, 0.008)
     bad = replace(config, input="depth")
     save_weights(build_model(config), bad, tmp_path / "bad.safetensors", "tactile")
     with pytest.raises(WeightsError, match="input must be one of"):
         TactileSegmentation(tmp_path / "bad.safetensors")
 
 
-def test_the_varied_data_set_splits_by_structure_and_writes_each_images_reference(tmp_path):
-    from drake_crack.tactile.dataset import VARIED, make_tactile_dataset
+@pytest.mark.parametrize("varied", [True, False], ids=["varied", "plain"])
+def test_a_data_set_splits_by_structure_and_writes_each_images_reference(tmp_path, varied):
+    from drake_crack.tactile.dataset import VARIED, TactileDatasetParams, make_tactile_dataset
 
-    params = replace(VARIED, structures=2, touches_per_structure=3, edge_touches=1)
+    params = replace(VARIED if varied else TactileDatasetParams(), structures=2,
+                     touches_per_structure=3, edge_touches=1)
     out = make_tactile_dataset(tmp_path / "tactile", params)
     seeds = {}
     for side in ("train", "test"):
@@ -143,5 +143,55 @@ def test_the_varied_data_set_splits_by_structure_and_writes_each_images_referenc
                        ["structure_seed"] for s in stems}
         assert seeds[side] == {int(s.split("_")[0]) for s in stems}
     assert seeds["train"] and seeds["test"] and not seeds["train"] & seeds["test"]
+    if not varied:
+        # The plain sensor's reference: its frame with the pad in the air.
+        stem = stems[0]
+        reference = cv2.imread(str(out / "test" / "references" / f"{stem}.png"))[..., ::-1]
+        seed, i = map(int, stem.split("_"))
+        assert np.array_equal(reference, TactileRenderer().render(
+            np.zeros(SHAPE, np.float32), np.random.default_rng([seed, i, 0x2EF])))
+        return
     summary = json.loads((out / "dataset.json").read_text())
     assert summary["params"]["variation"]["marker_share"] == VARIED.variation.marker_share
+
+
+def test_the_diagram_segmenter_reads_the_sensor_reference_for_a_difference_model(tmp_path):
+    """In the Diagram a difference model segments each frame against the station's
+    ``gelsight.reference_image`` (here fixed); without that input connected it says so."""
+    from pydrake.common.value import AbstractValue
+    from pydrake.systems.analysis import Simulator
+
+    from drake_crack.motion.touch_log import TouchLog, TouchRecord
+    from drake_crack.tactile.segmenter import TactileCrackSegmenter, TactileSegmentation
+    from drake_crack.vision.errors import WeightsError
+    from drake_crack.vision.model import SegmentationModelConfig, build_model, save_weights
+
+    class Recorded(TactileSegmentation):
+        def segment(self, image, reference=None):
+            seen.append((image, reference))
+            return super().segment(image, reference)
+
+    seen = []
+    config = SegmentationModelConfig(input="difference", input_scale=0.25)
+    segmentation = Recorded(save_weights(build_model(config), config,
+                                         tmp_path / "diff.safetensors", "tactile"))
+    renderer = TactileRenderer()
+    frame = renderer.render(_pressed(), np.random.default_rng(1))
+    reference = renderer.render(np.zeros(SHAPE, np.float32), np.random.default_rng(2))
+    record = TouchRecord(index=0, target_id=0, edge=0, label="crack", reason="force",
+                         force_N=5.0, t_start_s=0.0, t_contact_s=0.0, t_end_s=0.0, wall_s=0.0,
+                         q=np.zeros(6), X_WE=np.eye(4), X_WF_target=np.eye(4),
+                         wrench_W=np.zeros(6), image=frame)
+    system = TactileCrackSegmenter(segmentation, 0.01, frame.shape)
+    context = system.CreateDefaultContext()
+    system.GetInputPort("touch_log").FixValue(context, AbstractValue.Make(TouchLog((record,))))
+    with pytest.raises(WeightsError, match="gelsight_reference input is not connected"):
+        Simulator(system, context).Initialize()
+    context = system.CreateDefaultContext()
+    system.GetInputPort("touch_log").FixValue(context, AbstractValue.Make(TouchLog((record,))))
+    system.GetInputPort("gelsight_reference").FixValue(context, AbstractValue.Make(reference))
+    Simulator(system, context).AdvanceTo(0.02)
+    assert len(system.GetOutputPort("tactile_results").Eval(context).results) == 1
+    images = [image for image, _ in seen]
+    assert any(image is frame for image in images)
+    assert all(np.array_equal(ref, reference) for _, ref in seen)

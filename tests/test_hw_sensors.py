@@ -107,6 +107,8 @@ def test_webcam_system_reads_without_holding_up_the_diagram():
     try:
         context = simulator.get_mutable_context()
         first = system.GetOutputPort("gelsight.image").Eval(context).copy()
+        assert np.array_equal(system.GetOutputPort("gelsight.reference_image").Eval(context),
+                              webcam.reference)
         capture.flowing.clear()
         started = time.monotonic()
         simulator.AdvanceTo(0.5)                      # 15 of the system's events
@@ -117,6 +119,9 @@ def test_webcam_system_reads_without_holding_up_the_diagram():
         simulator.AdvanceTo(0.6)
         later = system.GetOutputPort("gelsight.image").Eval(context)
         assert later.mean() > first.mean() + 15
+        # The reference stays the one frame taken at initialisation.
+        assert np.array_equal(system.GetOutputPort("gelsight.reference_image").Eval(context),
+                              first)
         assert system.GetOutputPort("gelsight.contact_fraction").Eval(context)[0] == 1.0
 
         def lost() -> bool:

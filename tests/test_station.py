@@ -159,6 +159,12 @@ def test_pressing_1mm_gives_normal_force_and_a_height_map_matching_the_gap(stati
     assert 0.02 < gap.mean() < 0.9 and iou >= 0.9, iou
     # Where there is contact the indentation is about the press depth (the arm gives a little).
     assert 0.0006 < np.median(height[~no_contact]) <= 0.001 + 1e-5
+    # The no-contact reference is the gel untouched: the frame departs from it where the gel is
+    # shaped, over the gap, not where it lies flat on the surface (flat shades as untouched).
+    frame = diagram.GetOutputPort("gelsight.image").Eval(context).astype(float)
+    reference = diagram.GetOutputPort("gelsight.reference_image").Eval(context).astype(float)
+    changed = np.abs(frame - reference).max(axis=2) > 20
+    assert changed[no_contact].mean() > 3 * changed[~no_contact].mean(), changed.mean()
 
 
 def test_pressing_flat_surface_is_contact_everywhere(station):

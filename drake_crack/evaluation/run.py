@@ -244,11 +244,14 @@ def run_passive(scenario: Scenario, out: Path, tactile_weights, limit_s: float) 
     wall = _simulate_until_done(diagram, context, lambda c: len(targets.targets), limit_s,
                                 "passive touches")
     log = diagram.GetOutputPort("touch_log").Eval(context)
+    station = diagram.GetSubsystemByName("station")
+    reference = station.GetOutputPort("gelsight.reference_image").Eval(
+        station.GetMyContextFromRoot(context))
     segmentation = TactileSegmentation(tactile_weights)
     threshold = RejectionParams().min_area_fraction
     touches = []
     for record in (r for r in log.records if r.captured):
-        mask = segmentation.segment(record.image)
+        mask = segmentation.segment(record.image, reference)
         if mask.mean() >= threshold:           # a touch that felt no crack adds nothing
             touches.append(reconstruct_touch(mask, RigidTransform(record.X_WE),
                                              info.X_EC_believed,

@@ -171,7 +171,9 @@ class TactileRenderer:
 class GelSightImage(LeafSystem):
     """The simulated GelSight webcam. Input ``height_map`` (numpy, metres, gel-plane pixels);
     output ``image`` (numpy (H, W, 3) uint8 RGB). Noise is seeded by (seed, time), so the same
-    capture reads the same twice. Rendering runs only when the output is evaluated (a capture)."""
+    capture reads the same twice. Rendering runs only when the output is evaluated (a capture).
+    Output ``reference_image``: the no-contact frame (the pad in the air, its own noise draw),
+    rendered once, as a real sensor's reference is captured once before the arm moves."""
 
     def __init__(self, renderer: TactileRenderer, seed: int):
         super().__init__()
@@ -181,9 +183,16 @@ class GelSightImage(LeafSystem):
         self._height = self.DeclareAbstractInputPort(
             "height_map", AbstractValue.Make(np.zeros((g.image_height_px, g.image_width_px),
                                                       np.float32)))
+        blank = np.zeros((g.image_height_px, g.image_width_px, 3), np.uint8)
+        self.DeclareAbstractOutputPort("image", lambda: AbstractValue.Make(blank),
+                                       self._calc_image)
+        reference = renderer.render(np.zeros(blank.shape[:2], np.float32),
+                                    np.random.default_rng([seed, 7]))
+        reference.setflags(write=False)
         self.DeclareAbstractOutputPort(
-            "image", lambda: AbstractValue.Make(np.zeros((g.image_height_px, g.image_width_px, 3),
-                                                         np.uint8)), self._calc_image)
+            "reference_image", lambda: AbstractValue.Make(blank),
+            lambda context, output: output.set_value(reference),
+            prerequisites_of_calc={self.nothing_ticket()})
 
     def _calc_image(self, context, output) -> None:
         rng = np.random.default_rng([self._seed, 6, int(round(context.get_time() * 1e6))])

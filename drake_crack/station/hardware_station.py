@@ -45,7 +45,8 @@ from hw_ur5_rtde.system import RtdeUr5System
 
 # Ports of the follower simulation the hardware-in-the-loop station passes through unchanged.
 _SENSOR_PORTS = ("camera.rgb_image", "camera.depth_image", "camera.X_WC_believed",
-                 "gelsight.image", "gelsight.contact_fraction", "gelsight.X_EC_believed",
+                 "gelsight.image", "gelsight.reference_image", "gelsight.contact_fraction",
+                 "gelsight.X_EC_believed",
                  "truth.camera.X_WC", "truth.gelsight.height_map", "truth.query_object",
                  "truth.body_poses", "truth.contact_results")
 
@@ -136,9 +137,8 @@ def _add_real_sensors(builder: DiagramBuilder, scenario: Scenario) -> None:
     gel = builder.AddNamedSystem("gelsight.webcam", GelSightWebcamSystem(GelSightWebcam(
         WebcamSettings(device=device, width=GELSIGHT.image_width_px,
                        height=GELSIGHT.image_height_px, exposure=arm.gelsight_exposure))))
-    builder.ExportOutput(gel.GetOutputPort("gelsight.image"), "gelsight.image")
-    builder.ExportOutput(gel.GetOutputPort("gelsight.contact_fraction"),
-                         "gelsight.contact_fraction")
+    for name in ("gelsight.image", "gelsight.reference_image", "gelsight.contact_fraction"):
+        builder.ExportOutput(gel.GetOutputPort(name), name)
     rgbd = builder.AddNamedSystem("camera.realsense", RealSenseSystem(RealSenseD435i(
         RealSenseSettings(serial=arm.realsense_serial, width=camera.width,
                           height=camera.height))))

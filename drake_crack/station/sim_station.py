@@ -247,7 +247,8 @@ def MakeSimStation(scenario: Scenario, meshcat: Meshcat | None = None) -> Diagra
     tactile = builder.AddNamedSystem("gelsight.webcam", GelSightImage(
         TactileRenderer(seed=scenario.random_seed), scenario.random_seed))
     builder.Connect(height.get_output_port(), tactile.get_input_port())
-    builder.ExportOutput(tactile.get_output_port(), "gelsight.image")
+    builder.ExportOutput(tactile.GetOutputPort("image"), "gelsight.image")
+    builder.ExportOutput(tactile.GetOutputPort("reference_image"), "gelsight.reference_image")
     mount_calibration = builder.AddNamedSystem(
         "gelsight.calibration", ConstantValueSource(AbstractValue.Make(info.X_EC_believed)))
     builder.ExportOutput(mount_calibration.get_output_port(), "gelsight.X_EC_believed")

@@ -20,6 +20,8 @@ port                            dir     what flows (units, frame)
 ``camera.depth_image``          output  ImageDepth32F, metres, aligned to rgb, NaN = missing
 ``camera.X_WC_believed``        output  RigidTransform: the calibrated (not the true) camera pose
 ``gelsight.image``              output  numpy (480, 640, 3) uint8 RGB: the GelSight webcam's frame
+``gelsight.reference_image``    output  numpy (480, 640, 3) uint8 RGB: its no-contact frame (the pad
+                                        in the air; real: captured when the Diagram initialises)
 ``gelsight.contact_fraction``   output  (1): share of the pad in contact (simulated: indented;
                                         real: the frame changed from its reference)
 ``gelsight.X_EC_believed``      output  RigidTransform: webcam C in the flange E, as calibrated
@@ -50,7 +52,8 @@ from drake_crack.station import hardware_station, sim_station
 
 CONTRACT_PORTS = ("ur5.servo_hold", "ur5.state_estimated", "ur5.wrench_measured",
                   "camera.rgb_image", "camera.depth_image", "camera.X_WC_believed",
-                  "gelsight.image", "gelsight.contact_fraction", "gelsight.X_EC_believed")
+                  "gelsight.image", "gelsight.reference_image", "gelsight.contact_fraction",
+                  "gelsight.X_EC_believed")
 TRUTH_PORTS = ("truth.wrench_W", "truth.camera.X_WC", "truth.gelsight.height_map",
                "truth.query_object", "truth.body_poses", "truth.contact_results")
 # The emulator outlives any one hardware-in-the-loop inspection of a default structure.

@@ -12,7 +12,8 @@ to ``train/``, the rest to ``test/``.
 
 Ground truth: the real cracks' gap regions, projected into the webcam image from the true webcam
 pose at the pressed surface's depth — what the webcam sees, the same perspective the image
-synthesis applies.
+synthesis applies. Each image's no-contact reference frame (the same sensor, the pad in the air)
+goes to ``references/``, for models that read a frame against it (``model.input: difference``).
 """
 
 from __future__ import annotations
@@ -53,8 +54,9 @@ class TactileDatasetParams:
     grid_overlap: float = 0.0
     yaw_deg: tuple[float, ...] = (0.0, 60.0, 120.0)
     # A real sensor's variations (``station.gelsight_variation``): one sensor unit per structure,
-    # a frame's variations per touch, and its no-contact reference frame in ``references/``.
-    # None: every image from the one default sensor, as the shipped model was trained.
+    # a frame's variations per touch. None: every image from the one default sensor, as the
+    # shipped rgb model was trained. Either way each image's no-contact reference frame (the
+    # same sensor, the pad in the air) goes to ``references/``.
     variation: SensorVariationConfig | None = None
     tilt_deg: float = 0.0                 # presses tilted up to this about the pad's x and y
 
@@ -67,12 +69,11 @@ VARIED = TactileDatasetParams(press_depth_m=(0.0001, 0.0008), variation=SensorVa
 
 
 def _write(folder: Path, stem: str, image: np.ndarray, mask: np.ndarray, meta: dict,
-           reference: np.ndarray | None = None) -> None:
-    for sub in ("images", "masks", "meta") + (("references",) if reference is not None else ()):
+           reference: np.ndarray) -> None:
+    for sub in ("images", "masks", "meta", "references"):
         (folder / sub).mkdir(parents=True, exist_ok=True)
-    if reference is not None:
-        cv2.imwrite(str(folder / "references" / f"{stem}.png"),
-                    cv2.cvtColor(reference, cv2.COLOR_RGB2BGR))
+    cv2.imwrite(str(folder / "references" / f"{stem}.png"),
+                cv2.cvtColor(reference, cv2.COLOR_RGB2BGR))
     cv2.imwrite(str(folder / "images" / f"{stem}.png"), cv2.cvtColor(image, cv2.COLOR_RGB2BGR))
     cv2.imwrite(str(folder / "masks" / f"{stem}.png"), mask.astype(np.uint8) * 255)
     tmp = folder / "meta" / f"{stem}.tmp"
@@ -143,7 +144,8 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
                 "crack_fraction": float(mask.mean()), "X_WF": X_WF.GetAsMatrix4().tolist()}
         if unit is None:
             _write(folder, f"{seed}_{i:03d}", renderer.render(probe.height_map(), noise), mask,
-                   meta)
+                   meta, renderer.render(np.zeros(shape, np.float32),
+                                         np.random.default_rng([seed, i, 0x2EF])))
             continue
         frame = draw_frame(params.variation, np.random.default_rng([seed, i, 0xF2]),
                            renderer.geometry)

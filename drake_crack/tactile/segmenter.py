@@ -1,8 +1,10 @@
 """The TactileCrackSegmenter system: crack masks of the captured GelSight frames.
 
-Input ``touch_log`` (TouchLog). Every ``period_s`` an unrestricted update segments the captured
-touches it has not seen yet (each exactly once) and keeps the results in abstract state; output
-``tactile_results`` (TactileResults). ``segment`` runs the network on one image without a Diagram.
+Inputs ``touch_log`` (TouchLog) and ``gelsight_reference`` (numpy (H, W, 3) uint8 RGB, the
+GelSight's no-contact frame; read only by a model whose card says ``input: difference``). Every
+``period_s`` an unrestricted update segments the captured touches it has not seen yet (each
+exactly once) and keeps the results in abstract state; output ``tactile_results``
+(TactileResults). ``segment`` runs the network on one image without a Diagram.
 """
 
 from __future__ import annotations
@@ -91,17 +93,13 @@ class TactileCrackSegmenter(LeafSystem):
     def __init__(self, segmentation: TactileSegmentation, period_s: float,
                  frame_shape: tuple[int, int, int] = (480, 640, 3), background: bool = False):
         super().__init__()
-        if segmentation.input != "rgb":
-            # Checked when the Diagram is built, not at the first touch.
-            raise WeightsError(f"{segmentation.weights.name}: reads {segmentation.input} "
-                               "images (its card), and the inspection Diagram carries no "
-                               "no-contact reference frame of the GelSight: use a model whose "
-                               "card says input rgb")
         self._segmentation = segmentation
         self._frame_shape = tuple(frame_shape)
         self._worker = ThreadPoolExecutor(max_workers=1) if background else None
         self._in_flight: dict[int, Future] = {}
         self._log = self.DeclareAbstractInputPort("touch_log", AbstractValue.Make(TouchLog()))
+        self._reference = self.DeclareAbstractInputPort(
+            "gelsight_reference", AbstractValue.Make(np.zeros(self._frame_shape, np.uint8)))
         self._state = self.DeclareAbstractState(AbstractValue.Make(TactileResults()))
         self.DeclareInitializationUnrestrictedUpdateEvent(self._warm_up)
         self.DeclarePeriodicUnrestrictedUpdateEvent(period_s, 0.0, self._update)
@@ -111,18 +109,29 @@ class TactileCrackSegmenter(LeafSystem):
         """Whether a frame is being segmented in the background."""
         return bool(self._in_flight)
 
-    def _segment(self, index: int, image: np.ndarray) -> TactileResult:
-        mask = self._segmentation.segment(image)
+    def _reference_frame(self, context) -> np.ndarray | None:
+        if self._segmentation.input != "difference":
+            return None
+        if not self._reference.HasValue(context):
+            raise WeightsError(f"{self._segmentation.weights.name}: reads difference images "
+                               "(its card) and the segmenter's gelsight_reference input is not "
+                               "connected")
+        return self._reference.Eval(context)
+
+    def _segment(self, index: int, image: np.ndarray,
+                 reference: np.ndarray | None) -> TactileResult:
+        mask = self._segmentation.segment(image, reference)
         mask.setflags(write=False)
         return TactileResult(index, mask, float(mask.mean()))
 
     def _warm_up(self, context, state) -> None:
         blank = np.zeros(self._frame_shape, np.uint8)
+        reference = self._reference_frame(context)
         if self._worker is None:
-            self._segmentation.segment(blank)
+            self._segmentation.segment(blank, reference)
         else:
             # On the worker thread that will run the frames: its set-up is per thread.
-            self._worker.submit(self._segmentation.segment, blank).result()
+            self._worker.submit(self._segmentation.segment, blank, reference).result()
 
     def _update(self, context, state) -> None:
         done: TactileResults = context.get_abstract_state(self._state).get_value()
@@ -133,11 +142,12 @@ class TactileCrackSegmenter(LeafSystem):
         for record in self._log.Eval(context).records:
             if not record.captured or record.index in seen or record.index in self._in_flight:
                 continue
+            reference = self._reference_frame(context)
             if self._worker is None:
-                new.append(self._segment(record.index, record.image))
+                new.append(self._segment(record.index, record.image, reference))
             else:
                 self._in_flight[record.index] = self._worker.submit(
-                    self._segment, record.index, record.image)
+                    self._segment, record.index, record.image, reference)
         if new:
             state.get_mutable_abstract_state(self._state).set_value(
                 TactileResults(done.results + tuple(sorted(new, key=lambda r: r.index))))
