@@ -11,8 +11,8 @@ ROOT = Path(__file__).resolve().parents[1]
 # a lower layer. The README's order: scenario → structures/station → vision/planning/motion/
 # tactile → pipeline → evaluation → cli, with the units inside a layer in the order they use each
 # other (planning reads the vision's segmentation; tactile the touch log and the plan).
-LAYER = {"errors": 0, "paths": 0, "sweep": 1, "typed_yaml": 1, "skeleton": 1, "scenario": 2, "geometry": 3,
-         "structures": 3, "station": 4, "vision": 5, "planning": 6, "motion": 6, "tactile": 7,
+LAYER = {"errors": 0, "paths": 0, "sweep": 1, "typed_yaml": 1, "skeleton": 1, "regions": 2,
+         "scenario": 2, "geometry": 3, "structures": 3, "station": 4, "vision": 5, "planning": 6, "motion": 6, "tactile": 7,
          "pipeline": 8, "evaluation": 9, "cli": 10}
 
 

@@ -27,15 +27,55 @@ def test_coverage_needs_points_along_the_whole_centreline():
     assert scores["mean_mm"] == pytest.approx(0.5, abs=0.05)
 
 
-def test_edges_are_labelled_by_the_nearest_ground_truth_mark():
-    edges = {0: np.array([[-0.008, 0.0003, 0.0], [0.008, 0.0002, 0.0]]),
-             1: np.array([[-0.008, 0.0199, 0.0], [0.008, 0.0201, 0.0]]),
-             2: np.array([[-0.008, 0.04, 0.0], [0.008, 0.04, 0.0]])}
-    labels = M.label_edges(edges, GT, RigidTransform())
-    assert labels == {0: "real", 1: "fake", 2: "spurious"}
+def test_edges_are_labelled_by_the_nearest_ground_truth_mark_in_the_image():
+    real = np.zeros((100, 200), bool)
+    real[40:44, 20:180] = True
+    fake = np.zeros_like(real)
+    fake[70:72, 20:180] = True
+    cols = np.arange(30, 170)
+    edges = {0: np.column_stack([np.full(len(cols), 45), cols]),      # beside the real gap
+             1: np.column_stack([np.full(len(cols), 66), cols]),      # 4 px off the fake
+             2: np.column_stack([np.full(len(cols), 95), cols]),      # 23 px from either
+             3: np.column_stack([np.full(20, 42), np.arange(150, 170)])}
+    labels = M.label_edges(edges, real, fake, match_px=10.0)
+    assert labels == {0: "real", 1: "fake", 2: "spurious", 3: "real"}
+    assert M.label_edges(edges, real, np.zeros_like(fake), match_px=10.0)[1] == "spurious"
+    assert M.label_edges(edges, np.zeros_like(real), np.zeros_like(fake), 10.0)[0] == "spurious"
     counts = M.edge_counts(labels, rejected={1, 2})
-    assert counts == {"real_total": 1, "real_kept": 1, "fake_total": 1, "fake_rejected": 1,
+    assert counts == {"real_total": 2, "real_kept": 2, "fake_total": 1, "fake_rejected": 1,
                       "spurious_total": 1, "spurious_rejected": 1}
+
+
+def test_with_a_3mm_1deg_hand_eye_error_fakes_are_labelled_fake():
+    """s06's painted fakes, where the camera saw them (their centrelines through the true pose):
+    labelled fake in the image, though through the believed pose their world points lie more
+    than the match distance off (the world-frame labelling called them spurious)."""
+    from drake_crack.geometry import project_points
+    from drake_crack.scenario import PoseErrorConfig, load_scenario
+    from drake_crack.station.info import station_info
+    from drake_crack.vision.labels import camera_labels
+
+    scenario = load_scenario()
+    scenario.camera.hand_eye_error = PoseErrorConfig(translation_m=0.003, rotation_deg=1.0)
+    info = station_info(scenario)
+    labels = camera_labels(info, (scenario.camera.height, scenario.camera.width))
+    gt = info.structure.load_ground_truth()
+    X_CS = info.X_WC_true.inverse() @ info.X_WS
+    X_WC_error = info.X_WC_believed @ info.X_WC_true.inverse()
+    edges, off_m = {}, []
+    for k, fake in enumerate(gt["fakes"]):
+        line_S = M.sample_polyline(np.column_stack([np.asarray(fake["centreline_m"])[:, :2],
+                                                    np.zeros(len(fake["centreline_m"]))]))
+        uv = project_points(X_CS.multiply(line_S.T).T, info.camera_K)
+        edges[k] = np.unique(np.round(uv[:, ::-1]).astype(int), axis=0)
+        believed_S = M.to_structure_frame(X_WC_error.multiply(
+            info.X_WS.multiply(line_S.T)).T, info.X_WS)
+        off_m.append(np.median(np.linalg.norm((believed_S - line_S)[:, :2], axis=1)))
+    assert len(edges) >= 3
+    assert min(off_m) > M.EDGE_MATCH_M
+    labels_image = M.label_edges(edges, labels.real, labels.fake,
+                                 M.edge_match_px(info.camera_K, X_CS))
+    assert set(labels_image.values()) == {"fake"}
 
 
 def test_on_part_keeps_points_inside_the_inset_top_face():
@@ -83,3 +123,55 @@ def test_ideal_touches_count_both_ends_and_the_spacing_between():
           "fakes": [{"centreline_m": [[0.0, 0.05], [0.01, 0.05]]}]}
     # 42.5 mm at 11.2 mm: 4 steps + 1; 10 mm: 1 step + 1.
     assert ideal_touches(gt, 0.0112) == 5 + 2
+
+
+def test_every_method_is_scored_on_its_regions_outline_by_one_rule():
+    """A straight 1 mm gap, 8 mm long, seen by a view looking straight down at the top face
+    (the GelSight webcam's intrinsics, the face at its gel plane): its exact outline scores mean
+    0 under every method's row; the filled region, reduced by each method's own path (the
+    vision baselines' ``*_reconstruction``, the tactile ``reconstruct_touch``, merged as the
+    active and passive methods merge), scores the same mean for all four — half a pixel, the
+    outline running through the outermost crack pixels — while the all-pixel reading of the same
+    region scores about a quarter of the width."""
+    from pydrake.math import RollPitchYaw
+
+    from drake_crack.evaluation.baselines import (aligned_vision_reconstruction,
+                                                  vision_reconstruction)
+    from drake_crack.evaluation.run import MethodResult, passive_reconstruction, score
+    from drake_crack.geometry import polygon_mask
+    from drake_crack.station.gelsight import GELSIGHT, webcam_K
+    from drake_crack.tactile.reconstruction import merge, reconstruct_touch
+
+    half_w, half_l = 0.0005, 0.004
+    ring = [[-half_l, -half_w], [half_l, -half_w], [half_l, half_w], [-half_l, half_w]]
+    gt = {"gap_regions": [{"exterior": ring + ring[:1], "interiors": []}],
+          "real_cracks": [{"centreline_m": [[-half_l, 0.0], [half_l, 0.0]]}], "fakes": []}
+    X_WS = RigidTransform()
+    X_WC = RigidTransform(RollPitchYaw(np.pi, 0.0, 0.0), [0.0005, -0.0003, GELSIGHT.Z_c_m])
+    K = webcam_K(GELSIGHT)
+    shape = (GELSIGHT.image_height_px, GELSIGHT.image_width_px)
+    mask = polygon_mask(gt["gap_regions"], X_WC.inverse() @ X_WS, K, shape)
+    depth_m = np.full(shape, GELSIGHT.Z_c_m, np.float32)
+
+    corners = np.array(ring + ring[:1])
+    exact = np.concatenate([np.column_stack([np.linspace(a[0], b[0], 200),
+                                             np.linspace(a[1], b[1], 200), np.zeros(200)])
+                            for a, b in zip(corners[:-1], corners[1:])])
+    names = ("vision", "aligned_vision", "passive_tactile", "active_tactile")
+    for name in names:
+        assert score(MethodResult(name, exact, exact), gt, X_WS)["mean_mm"] == 0.0
+
+    touch = reconstruct_touch(mask, X_WC, RigidTransform())
+    active = merge([touch])
+    passive = passive_reconstruction([touch], X_WS, (0.05, 0.05))
+    results = {"vision": vision_reconstruction(mask, depth_m, K, X_WC),
+               "aligned_vision": aligned_vision_reconstruction(mask, depth_m, K, X_WC),
+               "passive_tactile": passive, "active_tactile": active}
+    means = {name: score(MethodResult(name, r.outline_W, np.concatenate(
+        [r.outline_W, r.centreline_W])), gt, X_WS)["mean_mm"] for name, r in results.items()}
+    pixel_mm = 1e3 * GELSIGHT.pixel_m
+    assert all(abs(m - means["vision"]) < 1e-3 for m in means.values()), means
+    assert 0.3 * pixel_mm < means["vision"] < 0.7 * pixel_mm, means
+    all_pixels = results["vision"].all_pixels_W
+    spread = score(MethodResult("vision_all_pixels", all_pixels, all_pixels), gt, X_WS)
+    assert spread["mean_mm"] == pytest.approx(1e3 * half_w / 2, rel=0.15)

@@ -37,7 +37,8 @@ def test_metrics_follow_the_schema(run):
         assert key in on_disk
     assert set(on_disk["detection"]) >= {"vision", "vision_tactile"}
     assert set(on_disk["edges"]) >= {"real_total", "real_kept", "fake_total", "fake_rejected"}
-    for method in ("vision", "aligned_vision", "active_tactile"):
+    for method in ("vision", "aligned_vision", "active_tactile", "vision_all_pixels",
+                   "aligned_vision_all_pixels"):
         scores = on_disk["reconstruction"][method]
         assert set(scores) >= {"mean_mm", "sd_mm", "max_mm", "coverage", "robot_time_s"}
     assert on_disk["touches"]["active"] > 0
@@ -74,8 +75,9 @@ def test_the_vision_method_captures_once_and_does_not_touch(run, tmp_path):
     active, out = run
     spec = out.parent / "tiny.yaml"
     result = run_inspection(structure=str(spec), method="vision", out_dir=tmp_path / "vision")
-    assert set(result["reconstruction"]) == {"vision"}
-    assert result["reconstruction"]["vision"] == active["reconstruction"]["vision"]
+    assert set(result["reconstruction"]) == {"vision", "vision_all_pixels"}
+    for row in result["reconstruction"]:
+        assert result["reconstruction"][row] == active["reconstruction"][row]
     assert result["detection"]["vision"] == active["detection"]["vision"]
     assert result["touches"] == {} and "timing" not in result and result["wall_s"] > 0
     assert not (tmp_path / "vision" / "touches").exists()

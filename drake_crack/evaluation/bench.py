@@ -19,7 +19,7 @@ import numpy as np
 
 from drake_crack.errors import InputError
 from drake_crack.evaluation.metrics import PRESS_FORCE_RANGE_N
-from drake_crack.evaluation.run import run_inspection
+from drake_crack.evaluation.run import ALL_PIXELS, run_inspection
 from drake_crack.scenario import load_scenario
 from drake_crack.structures.spec import DEFAULT_NAMES, resolve_spec
 from drake_crack.sweep import SweepInterrupted, run_jobs
@@ -47,7 +47,8 @@ def aggregate(runs: list[dict]) -> dict:
                     "iou": _mean_sd([r["iou"] for r in rows])}
     table3 = {}
     for group, members in groups.items():
-        for method in ("vision", "aligned_vision", "passive_tactile", "active_tactile"):
+        for method in ("vision", "aligned_vision", "passive_tactile", "active_tactile",
+                       f"vision{ALL_PIXELS}", f"aligned_vision{ALL_PIXELS}"):
             rows = [m["metrics"]["reconstruction"].get(method) for m in members]
             rows = [r for r in rows if r and r.get("mean_mm") is not None]
             if rows:

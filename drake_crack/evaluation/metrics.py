@@ -6,13 +6,15 @@ errors count — summarised as mean, SD and max in mm; and *coverage*: the share
 centreline length within 0.5 mm of some reconstructed point, so that no method scores well by
 reconstructing little.
 
-Edges: a planned edge is *real* when most of its points lie within ``edge_match_m`` of a real
-crack's centreline, *fake* when they lie nearer a painted fake's, otherwise *spurious* (vision saw
-something that is neither).
+Edges: a planned edge is *real* when most of its pixels lie within ``EDGE_MATCH_M`` (on the part,
+in camera pixels) of a real crack's pixels in the ground-truth masks drawn with the true camera
+pose, *fake* when they lie nearer a painted fake's, otherwise *spurious* (vision saw something
+that is neither).
 """
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
@@ -106,24 +108,37 @@ def reconstruction_scores(points_W: np.ndarray, gt: dict, X_WS: RigidTransform) 
             "sd_mm": round(float(np.std(d)), 4), "max_mm": round(float(np.max(d)), 4)}
 
 
-def label_edges(edges_W: dict[int, np.ndarray], gt: dict, X_WS: RigidTransform,
-                match_m: float = EDGE_MATCH_M) -> dict[int, str]:
-    """``real`` / ``fake`` / ``spurious`` for each planned edge (see the module docstring)."""
-    def tree(records):
-        lines = [sample_polyline(r["centreline_m"]) for r in records]
-        return cKDTree(np.concatenate(lines)) if lines else None
+def label_edges(edge_pixels: dict[int, np.ndarray], real: np.ndarray, fake: np.ndarray,
+                match_px: float) -> dict[int, str]:
+    """``real`` / ``fake`` / ``spurious`` for each planned edge by its (row, col) pixels against
+    the ground-truth masks in the camera image (``real``, ``fake``: drawn with the *true* camera
+    pose, as detection is scored): real when its pixels lie (median) within ``match_px`` of a
+    real crack's pixels and nearer them than a fake's, fake the other way round, else spurious.
+    In the image, not through the believed camera pose in the world: a hand-eye error moves the
+    plan's world points off the marks the camera saw, not its pixels."""
+    def distance(mask: np.ndarray) -> np.ndarray | None:
+        mask = np.asarray(mask, bool)
+        if not mask.any():
+            return None
+        return cv2.distanceTransform((~mask).astype(np.uint8), cv2.DIST_L2, 5)
 
-    real, fake = tree(gt["real_cracks"]), tree(gt["fakes"])
+    d_real_px, d_fake_px = distance(real), distance(fake)
     labels = {}
-    for edge, polyline in edges_W.items():
-        p = to_structure_frame(polyline, X_WS)[:, :2]
-        d_real = np.median(real.query(p)[0]) if real is not None else np.inf
-        d_fake = np.median(fake.query(p)[0]) if fake is not None else np.inf
-        if min(d_real, d_fake) > match_m:
+    for edge, pixels in edge_pixels.items():
+        rows, cols = np.asarray(pixels, int).T
+        d_real = np.median(d_real_px[rows, cols]) if d_real_px is not None else np.inf
+        d_fake = np.median(d_fake_px[rows, cols]) if d_fake_px is not None else np.inf
+        if min(d_real, d_fake) > match_px:
             labels[edge] = "spurious"
         else:
             labels[edge] = "real" if d_real <= d_fake else "fake"
     return labels
+
+
+def edge_match_px(K: np.ndarray, X_CS: RigidTransform, match_m: float = EDGE_MATCH_M) -> float:
+    """``match_m`` on the structure's top face in camera pixels: at the face's centre's depth
+    (``X_CS``: the structure in the true camera frame), along the focal length."""
+    return match_m * float(K[0, 0]) / float(X_CS.translation()[2])
 
 
 def edge_counts(labels: dict[int, str], rejected: set[int]) -> dict:

@@ -33,7 +33,8 @@ from tqdm import tqdm
 
 from drake_crack.errors import InputError
 from drake_crack.evaluation import metrics as M
-from drake_crack.evaluation.baselines import aligned_vision_points, on_part, vision_points
+from drake_crack.evaluation.baselines import (aligned_vision_reconstruction, on_part,
+                                              vision_reconstruction)
 from drake_crack.evaluation.report import (crack_map, crop_camera_pictures, edges_picture,
                                            ground_truth_overlay, part_box, top_view,
                                            width_profile_plot, write_report)
@@ -58,6 +59,9 @@ from drake_crack.vision.labels import camera_labels
 from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS, VisualCrackSegmenter
 
 METHODS = ("active", "passive", "vision", "aligned-vision", "all")
+# The suffix of a vision baseline's extra Table III row scored on every mask pixel, not on its
+# region's outline and centreline as every method's main row is.
+ALL_PIXELS = "_all_pixels"
 # After the sequencer is done, the tactile segmenter needs a tick to see the last touch.
 SETTLE_S = 0.05
 # The passive baseline keeps crack points this far inside the part's edge (the elastomer's blur
@@ -301,16 +305,22 @@ def run_inspection(scenario_path: str | None = None, structure: str | None = Non
 
 def _vision_baselines(active: dict, info: StationInfo, labels, result: dict,
                       pictures: dict) -> list[MethodResult]:
-    """The two vision baselines from the active run's capture (no robot time)."""
+    """The two vision baselines from the active run's capture (no robot time), each also as
+    its all-pixel row."""
     mask = active["segmentation"].mask
     K, X_WC = info.camera_K, info.X_WC_believed
     result["detection"]["vision"] = pixel_scores(mask, labels)
     pictures["colour image, ground truth (green real, red fake)"] = ground_truth_overlay(
         active["rgb"], info)
     pictures["vision mask"] = _mask_picture(active["rgb"], mask)
-    points = {"vision": vision_points(mask, active["depth"], K, X_WC),
-              "aligned_vision": aligned_vision_points(mask, active["depth"], K, X_WC)}
-    return [MethodResult(name, p, p) for name, p in points.items()]
+    methods = []
+    for name, reconstruct in (("vision", vision_reconstruction),
+                              ("aligned_vision", aligned_vision_reconstruction)):
+        recon = reconstruct(mask, active["depth"], K, X_WC)
+        methods += [MethodResult(name, recon.outline_W,
+                                 np.concatenate([recon.outline_W, recon.centreline_W])),
+                    MethodResult(f"{name}{ALL_PIXELS}", recon.all_pixels_W, recon.all_pixels_W)]
+    return methods
 
 
 def _active_method(active: dict, info: StationInfo, gt: dict, labels, out: Path, result: dict,
@@ -323,7 +333,8 @@ def _active_method(active: dict, info: StationInfo, gt: dict, labels, out: Path,
     if report.refined_mask_paper is not None:
         result["detection"]["vision_tactile_paper_rule"] = pixel_scores(
             report.refined_mask_paper, labels)
-    edge_labels = M.label_edges(plan.edges, gt, info.X_WS)
+    edge_labels = M.label_edges(plan.edge_pixels, labels.real, labels.fake, M.edge_match_px(
+        info.camera_K, info.X_WC_true.inverse() @ info.X_WS))
     result["edges"] = M.edge_counts(edge_labels, report.rejected)
     result["edges_paper_rule"] = M.edge_counts(edge_labels, report.rejected_paper)
     result["touches"]["active"] = sum(1 for r in log.records if r.captured)
@@ -412,12 +423,13 @@ def _inspect(scenario: Scenario, method: str, out: Path, status: RunStatus, resu
         status.at("passive scan")
         methods.append(_passive_method(run_passive(scenario, out, tactile_weights, limit_s),
                                        result))
-    reported = {"vision": ("vision",), "aligned-vision": ("aligned_vision",)}.get(method)
+    reported = {"vision": ("vision", f"vision{ALL_PIXELS}"),
+                "aligned-vision": ("aligned_vision", f"aligned_vision{ALL_PIXELS}")}.get(method)
     result["reconstruction"] = {m.name: score(m, gt, info.X_WS) for m in methods
                                 if reported is None or m.name in reported}
     status.at("report")
     pictures["top view: reconstruction against ground truth"] = top_view(
-        gt, info.X_WS, {m.name: m.points_W for m in methods})
+        gt, info.X_WS, {m.name: m.points_W for m in methods if not m.name.endswith(ALL_PIXELS)})
     result["wall_s"] = round(time.perf_counter() - started, 2)
     # The scored points themselves, so a figure can be checked or re-scored later.
     np.savez_compressed(out / "reconstruction.npz",

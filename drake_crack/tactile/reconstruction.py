@@ -10,12 +10,12 @@ through the touch's measured flange pose and the believed webcam mounting:
 P_W = X_WE · X_EC · P_C.
 
 Per touch the mask gives its boundary (the crack outline; where the view's border cuts a crack,
-the cut is not outline) and its skeleton with the local width
-(twice the distance from the skeleton to the boundary, in gel-plane pixels of 14 mm / 640; points
-near a junction are marked, ``junction_points``, and each has its direction,
-``skeleton_tangents``). All
-touches are merged into world points; ``crack_polylines`` orders an edge's centreline points along
-the planned edge. A pad that hangs over the part's edge may show that edge as crack-like; given
+the cut is not outline) and its skeleton (``drake_crack.regions``: the rule every method's
+reconstruction follows) with the local width (twice the distance from the skeleton to the
+boundary, in gel-plane pixels of 14 mm / 640; points near a junction are marked,
+``junction_points``, and each has its direction, ``skeleton_tangents``). All touches are merged
+into world points; ``crack_polylines`` orders an edge's centreline points along the planned
+edge. A pad that hangs over the part's edge may show that edge as crack-like; given
 the visual edges the touch was sent to check (``near_W``), crack regions with no pixel within
 ``association_m`` of them are left out, and so are regions lying along the part's outline as the
 camera saw it (``lies_along_outline``; the outline is the plan's, from the depth image). Where
@@ -33,12 +33,11 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from pydrake.math import RigidTransform
-from skimage.morphology import skeletonize
-
 from scipy.spatial import cKDTree
 
 from drake_crack.planning.part_outline import distance_to_outline
-from drake_crack.skeleton import skeleton_graph
+from drake_crack.regions import region_outline
+from drake_crack.skeleton import skeleton_graph, thin
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
 from drake_crack.geometry import project_points
 
@@ -99,18 +98,6 @@ def pixels_to_webcam(pixels_rc: np.ndarray, geometry: GelSightGeometry = GELSIGH
     K = webcam_K(geometry)
     uv1 = np.column_stack([pixels_rc[:, 1], pixels_rc[:, 0], np.ones(len(pixels_rc))])
     return (geometry.Z_c_m - depth_m) * (uv1 @ np.linalg.inv(K).T)
-
-
-def crack_boundary(mask: np.ndarray) -> np.ndarray:
-    """Crack pixels next to a non-crack pixel of the view (4-neighbourhood). Where the view's
-    border cuts a crack the cut is not the crack's edge: outside the image counts as crack, so
-    the cut line (up to a crack width from the real outline) stays out. The outline runs through
-    the outermost crack pixels; the edge lies half a pixel further out, below the resolution that
-    matters here."""
-    mask = np.asarray(mask, np.uint8)
-    inner = cv2.erode(mask, np.array([[0, 1, 0], [1, 1, 1], [0, 1, 0]], np.uint8),
-                      borderType=cv2.BORDER_CONSTANT, borderValue=1)
-    return mask.astype(bool) & ~inner.astype(bool)
 
 
 def lies_along_outline(region_W: np.ndarray, part_outline_W: np.ndarray, band_m: float,
@@ -380,12 +367,12 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
         empty = np.zeros((0, 3))
         return TouchReconstruction(empty, empty, np.zeros(0), empty, corners, np.zeros(0, bool),
                                    empty)
-    boundary = np.argwhere(crack_boundary(mask)).astype(float)   # (row, col)
+    boundary = np.argwhere(region_outline(mask)).astype(float)   # (row, col)
     # Outside the view counts as crack here too: a crack crossing the view's border is not
     # narrower there.
     distance = cv2.distanceTransform(np.pad(mask, 1, constant_values=1).astype(np.uint8),
                                      cv2.DIST_L2, 5)[1:-1, 1:-1]
-    skeleton = skeletonize(mask)
+    skeleton = thin(mask)
     rows, cols = np.nonzero(skeleton)
     pixel_m = geometry.pixel_m * (1 - depth / geometry.Z_c_m)
     width = 2.0 * distance[rows, cols] * pixel_m
