@@ -6,6 +6,7 @@ true one the simulation uses."""
 from __future__ import annotations
 
 import numpy as np
+import shapely
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform
 from skimage.draw import polygon as draw_polygon
@@ -44,10 +45,35 @@ def polygon_mask(polygons_S: list[dict], X_CS: RigidTransform, K: np.ndarray,
             p_C = X_CS.multiply(np.column_stack([ring, np.zeros(len(ring))]).T).T
             if plane_depth_m is not None:
                 p_C[:, 2] = plane_depth_m
-            uv = project_points(p_C, K)
-            rows, cols = draw_polygon(uv[:, 1], uv[:, 0], shape)
-            canvas[rows, cols] = k == 0
+            inside = _ring_mask(project_points(p_C, K), shape)
+            if k == 0:
+                canvas |= inside
+            else:
+                canvas &= ~inside
     return canvas
+
+
+def _ring_mask(uv: np.ndarray, shape: tuple[int, int]) -> np.ndarray:
+    """The pixels whose centres lie inside a ring given in pixels (u, v). Rasterising costs the
+    ring's vertices times its bounding box, and a GelSight view sees a few millimetres of a crack
+    outline of thousands of vertices: a ring reaching out of the image is first cut to a pixel
+    beyond it, which leaves every pixel centre of the image on the same side."""
+    h, w = shape
+    low, high = (-1.0, -1.0), (w + 1.0, h + 1.0)
+    mask = np.zeros(shape, bool)
+    if (uv.min(axis=0) >= low).all() and (uv.max(axis=0) <= high).all():
+        pieces, holes = [uv], []
+    else:
+        cut = shapely.clip_by_rect(shapely.Polygon(uv), *low, *high)
+        parts = [p for p in getattr(cut, "geoms", [cut])
+                 if isinstance(p, shapely.Polygon) and not p.is_empty]
+        pieces = [np.asarray(p.exterior.coords) for p in parts]
+        # A ring cut to the image can enclose what it did not: a C whose opening lies outside.
+        holes = [np.asarray(r.coords) for p in parts for r in p.interiors]
+    for ring, value in [(r, True) for r in pieces] + [(r, False) for r in holes]:
+        rows, cols = draw_polygon(ring[:, 1], ring[:, 0], shape)
+        mask[rows, cols] = value
+    return mask
 
 
 def pose_error(config: PoseErrorConfig, seed: int, stream: int) -> RigidTransform:

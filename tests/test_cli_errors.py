@@ -137,7 +137,18 @@ def test_seeds_and_counts_are_refused_not_changed(capsys, tmp_path):
              "must be an integer >= 0, got -1")
     assert not (tmp_path / "i").exists()
     _refused(capsys, ["make-dataset", "vision", "--n", "-3", "--out", tmp_path / "d"], "--n",
-             ">= 1, got -3")
+             ">= 0, got -3")
+    _refused(capsys, ["make-dataset", "vision", "--n", "0", "--out", tmp_path / "d"], "--n",
+             "needs the number of images, got 0")
+    _refused(capsys, ["make-dataset", "tactile", "--n", "0", "--out", tmp_path / "t"], "--n",
+             "nothing to render")
+    _refused(capsys, ["make-dataset", "tactile", "--structures", tmp_path / "none",
+                      "--out", tmp_path / "t"], "--structures", "is not a folder of specs")
+    (tmp_path / "empty").mkdir()
+    _refused(capsys, ["make-dataset", "tactile", "--structures", tmp_path / "empty",
+                      "--out", tmp_path / "t"], "--structures", "holds no *.yaml spec")
+    _refused(capsys, ["make-dataset", "vision", "--n", "2", "--structures", tmp_path,
+                      "--out", tmp_path / "d"], "--structures: only for make-dataset tactile")
     _refused(capsys, ["make-dataset", "vision", "--n", "2", "--first-seed", "0",
                       "--out", tmp_path / "d"], "first_seed (--first-seed): 0 overlaps")
     assert not (tmp_path / "d" / "images").exists() or not any((tmp_path / "d" /

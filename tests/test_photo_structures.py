@@ -285,3 +285,30 @@ def test_bench_takes_a_folder_of_specs(tmp_path):
 
     with pytest.raises(InputError, match="more than one spec is named s01"):
         run_bench(("s01", "models/structures/s01.yaml"), (0,), (), tmp_path / "bench")
+
+
+def test_the_tactile_data_set_touches_a_folder_of_photo_structures(photos, tmp_path):
+    """``make-dataset tactile --structures DIR``: the folder's specs are touched like the
+    procedural structures, their real crack outlines labelled under the pad, split by
+    structure (two of three photos train, one test)."""
+    from dataclasses import replace
+
+    from drake_crack.tactile.dataset import TactileDatasetParams, make_tactile_dataset
+
+    root, _ = photos
+    specs = tmp_path / "specs"
+    list(write_photo_specs([(s, root / "images" / f"{s}.jpg", root / "masks" / f"{s}.png")
+                            for s in "abc"], specs, None, 0))
+    params = replace(TactileDatasetParams(), structures=0, touches_per_structure=3,
+                     edge_touches=0, spec_dir=str(specs))
+    out = make_tactile_dataset(tmp_path / "tactile", params)
+    names = {}
+    for side in ("train", "test"):
+        metas = [json.loads(p.read_text()) for p in (out / side / "meta").iterdir()]
+        names[side] = {m["structure"] for m in metas}
+        cracked = [m for m in metas if m["crack_fraction"] > 0]
+        assert cracked and all((out / side / "references" / f"{m['structure_seed']}_"
+                                f"{m['touch']:03d}.png").exists() for m in metas)
+    assert names == {"train": {"pa", "pb"}, "test": {"pc"}}
+    summary = json.loads((out / "dataset.json").read_text())
+    assert summary["train_images"] + summary["test_images"] == 9 and not summary["failed"]

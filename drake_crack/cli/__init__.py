@@ -79,8 +79,13 @@ def _make_dataset(args) -> int:
     if args.kind == "vision":
         from drake_crack.vision.dataset import FIRST_SEED, make_vision_dataset
 
-        if args.n is None:
-            raise InputError("--n: make-dataset vision needs the number of images")
+        if not args.n:
+            raise InputError(f"--n: make-dataset vision needs the number of images, got "
+                             f"{args.n}")
+        for flag, given in (("--sensor-variation", args.sensor_variation),
+                            ("--structures", args.structures is not None)):
+            if given:
+                raise InputError(f"{flag}: only for make-dataset tactile")
         first_seed = FIRST_SEED if args.first_seed is None else args.first_seed
         out = make_vision_dataset(args.out, args.n, first_seed=first_seed,
                                   scenario_path=args.scenario, workers=_workers(args),
@@ -97,6 +102,13 @@ def _make_dataset(args) -> int:
         params = VARIED if args.sensor_variation else TactileDatasetParams()
         if args.n is not None:
             params = replace(params, structures=args.n)
+        if args.structures is not None:
+            if not Path(args.structures).is_dir():
+                raise InputError(f"--structures: {args.structures} is not a folder of specs")
+            params = replace(params, spec_dir=str(Path(args.structures).resolve()))
+        if params.structures == 0 and params.spec_dir is None:
+            raise InputError("--n: 0 procedural structures and no --structures folder: "
+                             "nothing to render")
         out = make_tactile_dataset(args.out, params, workers=_workers(args),
                                    ray_address=args.ray_address)
         failed = json.loads((Path(out) / "dataset.json").read_text())["failed"]
@@ -322,8 +334,9 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("make-dataset", help="render a training data set")
     p.add_argument("kind", choices=("vision", "tactile"))
-    p.add_argument("--n", type=_count(1), default=None,
-                   help="vision: number of images; tactile: number of structures (default 24)")
+    p.add_argument("--n", type=_count(0), default=None,
+                   help="vision: number of images; tactile: number of procedural structures "
+                        "(default 24; 0 with --structures: the folder's only)")
     p.add_argument("--out", required=True, help="data set folder (an existing one is completed)")
     p.add_argument("--first-seed", type=SEED, default=None,
                    help="seed of sample 0 (default 100000; the default structures' seeds 1-21 "
@@ -333,6 +346,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="tactile: a real sensor's variations (LEDs, background, markers, wear, "
                         "exposure, JPEG; deeper, shallower and tilted presses), with each image's "
                         "no-contact reference frame")
+    p.add_argument("--structures", default=None,
+                   help="tactile: a folder of structure specs touched besides the procedural "
+                        "ones (e.g. make-photo-structures' parts: real crack outlines)")
     _add_sweep_arguments(p, "samples (vision) or structures (tactile) rendered")
     p.set_defaults(func=_make_dataset)
 

@@ -21,7 +21,7 @@ from drake_crack.errors import InputError
 from drake_crack.evaluation.metrics import PRESS_FORCE_RANGE_N
 from drake_crack.evaluation.run import ALL_PIXELS, run_inspection
 from drake_crack.scenario import load_scenario
-from drake_crack.structures.spec import DEFAULT_NAMES, resolve_spec
+from drake_crack.structures.spec import DEFAULT_NAMES, resolve_spec, spec_files
 from drake_crack.sweep import SweepInterrupted, run_jobs
 
 
@@ -134,12 +134,8 @@ def expand_structures(entries) -> list[str]:
     (sorted); a folder without specs is refused."""
     expanded = []
     for entry in entries:
-        folder = Path(entry)
-        if folder.is_dir():
-            specs = sorted(str(p) for p in folder.iterdir() if p.suffix in (".yaml", ".yml"))
-            if not specs:
-                raise InputError(f"--structures: the folder {folder} holds no *.yaml spec")
-            expanded += specs
+        if Path(entry).is_dir():
+            expanded += [str(p) for p in spec_files(entry, "--structures")]
         else:
             expanded.append(str(entry))
     return expanded

@@ -485,6 +485,16 @@ def load_spec(path: str | Path) -> StructureSpec:
         raise StructureSpecError(f"{path}: {e}") from None
 
 
+def spec_files(folder: str | Path, field: str) -> list[Path]:
+    """The ``*.yaml`` / ``*.yml`` specs in ``folder``, sorted; a folder without one is refused
+    naming ``field`` (the option it came from)."""
+    folder = Path(folder)
+    specs = sorted(p for p in folder.iterdir() if p.suffix in (".yaml", ".yml"))
+    if not specs:
+        raise InputError(f"{field}: the folder {folder} holds no *.yaml spec")
+    return specs
+
+
 def resolve_spec(name_or_path: str | Path) -> StructureSpec:
     """A default structure's name (``s01`` … ``s10``) or a path to a spec YAML file."""
     text = str(name_or_path)

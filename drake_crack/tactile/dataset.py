@@ -6,9 +6,11 @@ carry painted fakes: under the pad those are flat, so they are true negatives he
 is touched on a grid (the passive raster) at every rotation, at a random press depth; of those
 touches ``touches_per_structure`` are rendered, ``empty_share`` of them with no real crack in
 view, plus ``edge_touches`` with the view over the part's edge (labelled as no crack: the edge
-of a specimen is not a crack, and an inspector touching near one must not report it). The split is by
-structure, as in the paper (370 / 174 of 544): the first ``train_fraction`` of the structures go
-to ``train/``, the rest to ``test/``.
+of a specimen is not a crack, and an inspector touching near one must not report it). With
+``spec_dir`` (``--structures DIR``) the specs in that folder are touched the same way after the
+procedural ones — e.g. ``make-photo-structures``' parts, whose cracks are real crack outlines.
+The split is by structure, as in the paper (370 / 174 of 544): the first ``train_fraction`` of
+the procedural structures, and of the folder's, go to ``train/``, the rest to ``test/``.
 
 Ground truth: the real cracks' gap regions, projected into the webcam image from the true webcam
 pose at the pressed surface's depth — what the webcam sees, the same perspective the image
@@ -31,7 +33,7 @@ from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
 from drake_crack.scenario import load_scenario
 from drake_crack.station.gelsight import webcam_K
 from drake_crack.geometry import polygon_mask
-from drake_crack.structures.spec import random_spec
+from drake_crack.structures.spec import load_spec, random_spec, spec_files
 from drake_crack.sweep import run_jobs
 from drake_crack.tactile.probe import KinematicProbe
 from drake_crack.station.gelsight_image import TactileRenderer
@@ -59,6 +61,9 @@ class TactileDatasetParams:
     # same sensor, the pad in the air) goes to ``references/``.
     variation: SensorVariationConfig | None = None
     tilt_deg: float = 0.0                 # presses tilted up to this about the pad's x and y
+    # A folder of structure specs touched besides the procedural structures, e.g. real crack
+    # outlines from ``make-photo-structures``; split by structure with ``train_fraction`` too.
+    spec_dir: str | None = None
 
 
 # The data set with a real sensor's variations (issue 22): presses shallower and deeper than the
@@ -81,19 +86,36 @@ def _write(folder: Path, stem: str, image: np.ndarray, mask: np.ndarray, meta: d
     os.replace(tmp, folder / "meta" / f"{stem}.json")
 
 
+def _spec_files(params: TactileDatasetParams) -> list[Path]:
+    return [] if params.spec_dir is None else spec_files(params.spec_dir, "--structures")
+
+
+def _split(k: int, params: TactileDatasetParams, n_specs: int) -> str:
+    """Structure ``k``'s side: the first ``train_fraction`` of the procedural structures, then
+    the same share of the folder's specs, go to train."""
+    if k < params.structures:
+        return "train" if k < round(params.structures * params.train_fraction) else "test"
+    return "train" if k - params.structures < round(n_specs * params.train_fraction) else "test"
+
+
 def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
                            renderer: TactileRenderer) -> int:
-    """All touches of structure ``k``; returns how many were kept. Skips a finished structure."""
+    """All touches of structure ``k`` (past ``params.structures``: the folder's specs in sorted
+    order); returns how many were kept. Skips a finished structure."""
     seed = FIRST_SEED + k
-    split = "train" if k < round(params.structures * params.train_fraction) else "test"
-    folder = out / split
+    specs = _spec_files(params)
+    folder = out / _split(k, params, len(specs))
     done_marker = out / "done" / f"{seed}"
     if done_marker.exists():
         return int(done_marker.read_text())
-    spec = random_spec(seed, name=f"t{seed}")
-    (out / "specs").mkdir(parents=True, exist_ok=True)
-    spec_path = out / "specs" / f"{seed}.yaml"
-    spec_path.write_text(spec.to_yaml())
+    if k < params.structures:
+        spec = random_spec(seed, name=f"t{seed}")
+        (out / "specs").mkdir(parents=True, exist_ok=True)
+        spec_path = out / "specs" / f"{seed}.yaml"
+        spec_path.write_text(spec.to_yaml())
+    else:
+        spec_path = specs[k - params.structures].resolve()
+        spec = load_spec(spec_path)
     scenario = load_scenario()
     scenario.random_seed = seed
     scenario.structure.spec = str(spec_path)
@@ -140,7 +162,8 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
     for i, X_WF, depth, mask in chosen:
         probe.place(X_WF)
         noise = np.random.default_rng([seed, i])
-        meta = {"structure_seed": seed, "touch": i, "press_depth_m": depth,
+        meta = {"structure_seed": seed, "structure": spec.name, "touch": i,
+                "press_depth_m": depth,
                 "crack_fraction": float(mask.mean()), "X_WF": X_WF.GetAsMatrix4().tolist()}
         if unit is None:
             _write(folder, f"{seed}_{i:03d}", renderer.render(probe.height_map(), noise), mask,
@@ -200,20 +223,22 @@ def make_tactile_dataset(out_dir: str | Path,
     what the folder holds, with the structures that failed and why."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    n_train = round(params.structures * params.train_fraction)
-    chosen = [k for k in range(params.structures)
-              if ("train" if k < n_train else "test") in splits]
+    n_specs = len(_spec_files(params))
+    total = params.structures + n_specs
+    chosen = [k for k in range(total) if _split(k, params, n_specs) in splits]
     results = run_jobs(structure_job, [(str(FIRST_SEED + k), {"out": str(out.resolve()), "k": k,
                                                               "params": params})
                                        for k in chosen],
                        workers=workers, ray_address=ray_address,
                        desc=f"tactile structures ({', '.join(splits)})", unit="structure")
     failed = {key: r.error.strip().splitlines()[-1] for key, r in results.items() if not r.ok}
-    counts = {FIRST_SEED + k: int((out / "done" / f"{FIRST_SEED + k}").read_text())
-              for k in range(params.structures) if (out / "done" / f"{FIRST_SEED + k}").exists()}
+    counts = {k: int((out / "done" / f"{FIRST_SEED + k}").read_text())
+              for k in range(total) if (out / "done" / f"{FIRST_SEED + k}").exists()}
     summary = {"kind": "tactile", "first_seed": FIRST_SEED, "params": asdict(params),
-               "train_images": sum(v for s, v in counts.items() if s < FIRST_SEED + n_train),
-               "test_images": sum(v for s, v in counts.items() if s >= FIRST_SEED + n_train),
-               "per_structure": {str(k): v for k, v in counts.items()}, "failed": failed}
+               **{f"{side}_images": sum(v for k, v in counts.items()
+                                        if _split(k, params, n_specs) == side)
+                  for side in ("train", "test")},
+               "per_structure": {str(FIRST_SEED + k): v for k, v in counts.items()},
+               "failed": failed}
     (out / "dataset.json").write_text(json.dumps(summary, indent=1))
     return out
