@@ -10,7 +10,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drake_crack.evaluation.metrics import PRESS_FORCE_RANGE_N
 from drake_crack.motion.contact_detector import (FORCE_CAP, FORCE_THRESHOLD, GEL_CONTACT,
                                                  LATCHED, PRESS, DetectorCommand, DetectorLogic,
                                                  next_frame_time)
@@ -95,7 +94,7 @@ def test_presses_with_cb3_noise_latch_on_contact_not_before():
     on_contact = [t for t in trials if t["reason"] == GEL_CONTACT and not t["before_contact"]]
     assert len(on_contact) >= 99
     forces = np.array([t["true_N"] for t in on_contact])
-    low, high = PRESS_FORCE_RANGE_N
+    low, high = GELSIGHT.press_force_range_N
     assert forces.min() >= low and forces.max() <= high, (forces.min(), forces.max())
 
 

@@ -195,3 +195,30 @@ def test_the_diagram_segmenter_reads_the_sensor_reference_for_a_difference_model
     images = [image for image, _ in seen]
     assert any(image is frame for image in images)
     assert all(np.array_equal(ref, reference) for _, ref in seen)
+
+
+def test_a_tilted_shallow_press_labels_no_crack_where_the_gel_does_not_reach():
+    """The label keeps only pixels whose undeformed gel point lies below the top face: all of
+    a level press, none of a hovering pad, and of a 0.14 mm press tilted 3° about the view's
+    x axis the rows up to where the gel plane meets the surface (depth / tan 3° = 2.67 mm past
+    the centre)."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from drake_crack.station.gelsight import webcam_K
+    from drake_crack.tactile.dataset import within_reach
+
+    K, Z_c = webcam_K(GELSIGHT), GELSIGHT.Z_c_m
+
+    def reach(depth_m: float, tilt_rad: float = 0.0) -> np.ndarray:
+        # The webcam looks down (its z along −z_S), the gel's centre ``depth_m`` past the face.
+        R_SC = RollPitchYaw(np.pi + tilt_rad, 0.0, 0.0).ToRotationMatrix()
+        p_SC = np.array([0.0, 0.0, -depth_m]) - Z_c * R_SC.col(2)
+        return within_reach(RigidTransform(R_SC, p_SC).inverse(), K, SHAPE, Z_c)
+
+    assert reach(0.0002).all() and not reach(-0.0001).any()
+    tilted = reach(0.00014, np.deg2rad(3.0))
+    rows = tilted.mean(axis=1)
+    assert set(np.unique(rows)) == {0.0, 1.0}           # whole rows: the tilt is about x
+    boundary_m = 0.00014 / np.tan(np.deg2rad(3.0))
+    expected = (GELSIGHT.view_height_m / 2 + boundary_m) / GELSIGHT.view_height_m
+    assert tilted.mean() == pytest.approx(expected, abs=0.01)

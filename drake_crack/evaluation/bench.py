@@ -18,9 +18,9 @@ from pathlib import Path
 import numpy as np
 
 from drake_crack.errors import InputError
-from drake_crack.evaluation.metrics import PRESS_FORCE_RANGE_N
 from drake_crack.evaluation.run import ALL_PIXELS, run_inspection
 from drake_crack.scenario import load_scenario
+from drake_crack.station.gelsight import GELSIGHT
 from drake_crack.structures.spec import DEFAULT_NAMES, resolve_spec, spec_files
 from drake_crack.sweep import SweepInterrupted, run_jobs
 
@@ -253,7 +253,7 @@ def markdown_tables(result: dict) -> str:
     p = result.get("presses")
     if p:
         force = p["true_force_N"]
-        low, high = PRESS_FORCE_RANGE_N
+        low, high = GELSIGHT.press_force_range_N
         lines += ["", f"Active presses: {p['pressed']} touches pressed; "
                       f"{100 * p['contact_first_press']:.1f} % of them showed contact in their "
                       f"first press's frame; pressed again "

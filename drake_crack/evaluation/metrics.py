@@ -20,10 +20,7 @@ from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 
 from drake_crack.motion.touch_log import NO_CONTACT
-
-# A GelSight press's working range of force (N): gentler shows the surface faintly, harder
-# presses the gel towards saturation.
-PRESS_FORCE_RANGE_N = (3.0, 12.0)
+from drake_crack.station.gelsight import GELSIGHT
 
 COVERAGE_TOLERANCE_M = 0.0005
 CENTRELINE_STEP_M = 0.0001
@@ -156,7 +153,7 @@ def press_summary(records) -> dict:
     taken: the share whose *first* press's frame showed contact, how many stayed empty
     (``no_contact``); over all touches, how many were pressed more than once; and the true press
     force at the captures (simulation only: ``None`` on hardware), with the share inside
-    ``PRESS_FORCE_RANGE_N``."""
+    the GelSight's ``press_force_range_N``."""
     pressed = [r for r in records if r.image is not None]
     first = sum(1 for r in pressed if r.captured and r.presses == 1)
     forces = np.array([r.true_press_force_N for r in pressed
@@ -167,7 +164,7 @@ def press_summary(records) -> dict:
                "no_contact": sum(1 for r in pressed if r.reason == NO_CONTACT),
                "true_force_N": None}
     if len(forces):
-        low, high = PRESS_FORCE_RANGE_N
+        low, high = GELSIGHT.press_force_range_N
         summary["true_force_N"] = {
             "min": round(float(forces.min()), 2), "median": round(float(np.median(forces)), 2),
             "max": round(float(forces.max()), 2),

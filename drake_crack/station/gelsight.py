@@ -78,6 +78,9 @@ class GelSightGeometry:
     # Press force per metre of indentation for a flat press over the whole pad: the calibration
     # a user makes by pressing a flat plate (a test checks it against the simulated gel).
     gel_stiffness_N_per_m: float = 21500.0
+    # A press's working range of force (N): gentler shows the surface faintly, harder presses the
+    # gel towards saturation.
+    press_force_range_N: tuple[float, float] = (3.0, 12.0)
 
     @property
     def pad_size_m(self) -> tuple[float, float]:

@@ -31,7 +31,7 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
 from drake_crack.scenario import load_scenario
-from drake_crack.station.gelsight import webcam_K
+from drake_crack.station.gelsight import GELSIGHT, webcam_K
 from drake_crack.geometry import polygon_mask
 from drake_crack.structures.spec import load_spec, random_spec, spec_files
 from drake_crack.sweep import run_jobs
@@ -66,11 +66,13 @@ class TactileDatasetParams:
     spec_dir: str | None = None
 
 
-# The data set with a real sensor's variations (issue 22): presses shallower and deeper than the
-# plain set's (0.1-0.8 mm of gel against 0.15-0.6; the force each gives is not measured here) and
-# tilted by up to 3°, the arm's guarded press on a surface the camera saw a few degrees off.
-VARIED = TactileDatasetParams(press_depth_m=(0.0001, 0.0008), variation=SensorVariationConfig(),
-                              tilt_deg=3.0)
+# The data set with a real sensor's variations (issue 22): presses across the GelSight's working
+# range of force (3-12 N: 0.14-0.56 mm of gel at its calibrated stiffness), tilted by up to 3°,
+# the arm's guarded press on a surface the camera saw a few degrees off (the bench's planned
+# contacts: within 2.7° of vertical, hand-eye error included).
+VARIED = TactileDatasetParams(
+    press_depth_m=tuple(GELSIGHT.press_depth_m(f) for f in GELSIGHT.press_force_range_N),
+    variation=SensorVariationConfig(), tilt_deg=3.0)
 
 
 def _write(folder: Path, stem: str, image: np.ndarray, mask: np.ndarray, meta: dict,
@@ -128,6 +130,11 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
                                                 yaw_deg=params.yaw_deg)).targets
     shape = (renderer.geometry.image_height_px, renderer.geometry.image_width_px)
     K = webcam_K(renderer.geometry)
+
+    def label(X_CS: RigidTransform) -> np.ndarray:
+        return polygon_mask(gaps, X_CS, K, shape) & within_reach(X_CS, K, shape,
+                                                                 renderer.geometry.Z_c_m)
+
     candidates = {True: [], False: []}
     for i, target in enumerate(targets):
         depth = rng.uniform(*params.press_depth_m)
@@ -143,7 +150,7 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
         X_WC = probe.place(X_WF)
         if X_WC is None:
             continue
-        mask = polygon_mask(gaps, X_WC.inverse() @ probe.info.X_WS, K, shape)
+        mask = label(X_WC.inverse() @ probe.info.X_WS)
         candidates[bool(mask.any())].append((i, X_WF, depth, mask))
     n_empty = min(len(candidates[False]), round(params.touches_per_structure *
                                                 params.empty_share))
@@ -152,7 +159,7 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
                                                          replace=False)] +
               [candidates[False][j] for j in rng.choice(len(candidates[False]), n_empty,
                                                           replace=False)])
-    chosen += _edge_touches(probe, spec, gaps, K, shape, rng, params, start=len(targets))
+    chosen += _edge_touches(probe, spec, label, rng, params, start=len(targets))
     unit = None
     if params.variation is not None:
         # One sensor unit per structure: a structure's touches are one sensor's, as on a robot.
@@ -183,10 +190,24 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
     return kept
 
 
-def _edge_touches(probe: KinematicProbe, spec, gaps: list[dict], K: np.ndarray,
-                  shape: tuple[int, int], rng: np.random.Generator,
+def within_reach(X_CS: RigidTransform, K: np.ndarray, shape: tuple[int, int],
+                 Z_c_m: float) -> np.ndarray:
+    """The webcam pixels whose undeformed gel point lies below the structure's top face: where
+    the gel reaches the surface. A tilted shallow press leaves part of the view short of it, and
+    a crack there is not in the frame (the gel is flat) — so it is not in the label either."""
+    h, w = shape
+    cols, rows = np.meshgrid(np.arange(w, dtype=float), np.arange(h, dtype=float))
+    rays_C = np.stack([(cols - K[0, 2]) / K[0, 0], (rows - K[1, 2]) / K[1, 1],
+                       np.ones_like(cols)], axis=-1)
+    X_SC = X_CS.inverse()
+    z_S = Z_c_m * rays_C @ X_SC.rotation().matrix()[2] + X_SC.translation()[2]
+    return z_S < 0.0
+
+
+def _edge_touches(probe: KinematicProbe, spec, label, rng: np.random.Generator,
                   params: TactileDatasetParams, start: int) -> list:
-    """Touches whose view hangs over a random point of the part's edge."""
+    """Touches whose view hangs over a random point of the part's edge; ``label`` gives the
+    crack mask of a webcam pose (X_CS)."""
     sx, sy = spec.size_m[0] / 2, spec.size_m[1] / 2
     out = []
     for k in range(params.edge_touches):
@@ -204,8 +225,7 @@ def _edge_touches(probe: KinematicProbe, spec, gaps: list[dict], K: np.ndarray,
         X_WC = probe.place(X_WF)
         if X_WC is None:
             continue
-        mask = polygon_mask(gaps, X_WC.inverse() @ probe.info.X_WS, K, shape)
-        out.append((start + k, X_WF, depth, mask))
+        out.append((start + k, X_WF, depth, label(X_WC.inverse() @ probe.info.X_WS)))
     return out
 
 
