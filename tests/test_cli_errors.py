@@ -55,6 +55,10 @@ def test_binary_directory_and_oversized_specs(capsys, files, tmp_path):
     _refused(capsys, ["make-structure", files["dir"], "--out", out], "is a folder")
     _refused(capsys, ["make-structure", files["huge"], "--out", out], "bytes, more than")
     _refused(capsys, ["inspect", "--structure", files["dir"], "--out", out], "is a folder")
+    _refused(capsys, ["inspect", "--tactile-weights", tmp_path / "none.safetensors",
+                      "--out", tmp_path / "w"], "weights file not found")
+    _refused(capsys, ["inspect", "--tactile-weights", files["binary"], "--out", tmp_path / "w2"],
+             "not a readable safetensors")
 
 
 def test_unbounded_sizes_in_a_spec_are_refused(capsys, tmp_path):

@@ -183,8 +183,9 @@ def _eval(args) -> int:
 def _inspect(args) -> int:
     from drake_crack.evaluation.run import format_metrics, run_inspection
 
+    weights = {} if args.tactile_weights is None else {"tactile_weights": args.tactile_weights}
     result = run_inspection(args.scenario, args.structure, args.method, args.seed, args.out,
-                            args.meshcat, overwrite=args.overwrite)
+                            args.meshcat, overwrite=args.overwrite, **weights)
     print(format_metrics(result))
     folder = Path(args.out).resolve()
     files = sorted(p.name + ("/" if p.is_dir() else "") for p in folder.iterdir()
@@ -404,6 +405,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true",
                    help="replace the previous run in --out")
     p.add_argument("--meshcat", action="store_true", help="serve Meshcat on localhost")
+    p.add_argument("--tactile-weights", default=None,
+                   help="tactile weights (default: the shipped ones; models/weights/"
+                        "tactile_difference.safetensors reads frames against the GelSight's "
+                        "no-contact reference)")
     p.set_defaults(func=_inspect)
 
     p = sub.add_parser("bench", help="inspect default structures × seeds; Tables I–III")
