@@ -469,12 +469,14 @@ def format_metrics(result: dict) -> str:
                      f"{c['true_fakes']}; width error mean {width['mean']:.3f} max "
                      f"{width['max']:.3f} mm, length error mean {length['mean']:.1f} max "
                      f"{length['max']:.1f} %")
-    lines.append("  reconstruction     mean mm   SD mm  max mm  coverage  robot s")
-    for method, r in result.get("reconstruction", {}).items():
+    rows = result.get("reconstruction", {})
+    width = max([len("reconstruction")] + [len(m) for m in rows])
+    lines.append(f"  {'reconstruction':{width}s}  mean mm   SD mm  max mm  coverage  robot s")
+    for method, r in rows.items():
         if r.get("mean_mm") is None:
-            lines.append(f"  {method:16s}  (nothing reconstructed)")
+            lines.append(f"  {method:{width}s}  (nothing reconstructed)")
             continue
-        lines.append(f"  {method:16s}  {r['mean_mm']:7.3f}  {r['sd_mm']:6.3f}  {r['max_mm']:6.3f}"
-                     f"  {r['coverage']:8.3f}  {r['robot_time_s']:7.1f}")
+        lines.append(f"  {method:{width}s}  {r['mean_mm']:7.3f}  {r['sd_mm']:6.3f}  "
+                     f"{r['max_mm']:6.3f}  {r['coverage']:8.3f}  {r['robot_time_s']:7.1f}")
     lines.append(f"  touches {result.get('touches')}, wall {result.get('wall_s')} s")
     return "\n".join(lines)
