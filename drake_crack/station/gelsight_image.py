@@ -155,6 +155,11 @@ class TactileRenderer:
                 self._noise[int(rng.integers(self.NOISE_BANK))], rng)
         return np.clip(image, 0, 255).astype(np.uint8)
 
+    def render_untouched(self, rng: np.random.Generator | None = None) -> np.ndarray:
+        """The webcam's frame with the pad in the air: a sensor's no-contact reference."""
+        g = self.geometry
+        return self.render(np.zeros((g.image_height_px, g.image_width_px), np.float32), rng)
+
     def magnification(self, height_map_m: np.ndarray) -> float:
         """Z_c / (Z_c − h) of a capture: how much larger than the gel-plane model the webcam sees
         the pressed surface."""
@@ -186,8 +191,7 @@ class GelSightImage(LeafSystem):
         blank = np.zeros((g.image_height_px, g.image_width_px, 3), np.uint8)
         self.DeclareAbstractOutputPort("image", lambda: AbstractValue.Make(blank),
                                        self._calc_image)
-        reference = renderer.render(np.zeros(blank.shape[:2], np.float32),
-                                    np.random.default_rng([seed, 7]))
+        reference = renderer.render_untouched(np.random.default_rng([seed, 7]))
         reference.setflags(write=False)
         self.DeclareAbstractOutputPort(
             "reference_image", lambda: AbstractValue.Make(blank),

@@ -198,8 +198,7 @@ def reference_frame(renderer: TactileRenderer, unit: SensorUnit, frame: FrameVar
     exposure and white balance: what a real sensor's reference capture shows."""
     g = renderer.geometry
     at_rest = replace(frame, shear_px=(0.0, 0.0), rotation_rad=0.0)
-    return finish(renderer.render(np.zeros((g.image_height_px, g.image_width_px), np.float32),
-                                  rng), unit, at_rest, g)
+    return finish(renderer.render_untouched(rng), unit, at_rest, g)
 
 
 def difference_image(image: np.ndarray, reference: np.ndarray) -> np.ndarray:

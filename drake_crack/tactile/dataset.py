@@ -172,15 +172,15 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
         meta = {"structure_seed": seed, "structure": spec.name, "touch": i,
                 "press_depth_m": depth,
                 "crack_fraction": float(mask.mean()), "X_WF": X_WF.GetAsMatrix4().tolist()}
+        reference_rng = np.random.default_rng([seed, i, 0x2EF])
         if unit is None:
             _write(folder, f"{seed}_{i:03d}", renderer.render(probe.height_map(), noise), mask,
-                   meta, renderer.render(np.zeros(shape, np.float32),
-                                         np.random.default_rng([seed, i, 0x2EF])))
+                   meta, renderer.render_untouched(reference_rng))
             continue
         frame = draw_frame(params.variation, np.random.default_rng([seed, i, 0xF2]),
                            renderer.geometry)
         image = render_varied(renderer, unit, frame, probe.height_map(), noise)
-        reference = reference_frame(renderer, unit, frame, np.random.default_rng([seed, i, 0x2EF]))
+        reference = reference_frame(renderer, unit, frame, reference_rng)
         meta.update(markers=bool(len(unit.markers_px)), dent=unit.dent is not None,
                     jpeg_quality=frame.jpeg_quality, exposure=frame.exposure)
         _write(folder, f"{seed}_{i:03d}", image, mask, meta, reference)
