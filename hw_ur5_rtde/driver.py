@@ -59,6 +59,8 @@ from hw_ur5_rtde.streaming import STALL_POLL_FRACTION, StreamingConfig, stall_li
 _STREAMS = ("joint_speed", "joint_servo")
 # How often a wait re-reads the receive stream (s): well under a 500 Hz sample.
 _POLL_S = 0.0005
+# Safety status bits that name why the arm stopped.
+_BITS_STOP = BITS_EMERGENCY | BIT_PROTECTIVE | BIT_SAFEGUARD | BITS_FAULT
 
 
 def _clamp(value: float | None, default: float, limit: float, what: str) -> float:
@@ -306,8 +308,7 @@ class RtdeUr5Driver(ArmDriver):
                                   f"connected={self._c.isConnected()})")
         if self._stream_age() > self.stall_timeout_s:
             return StreamStalled(self._stall_message(where))
-        bits = int(self._r.getSafetyStatusBits())
-        safety_mode = int(self._r.getSafetyMode())
+        bits, safety_mode, robot_mode, runtime_state = self._read_status()
         detail = (f"safety_mode {SAFETY_MODE_NAMES.get(safety_mode, safety_mode)}, "
                   f"safety_status_bits 0x{bits:x}")
         if bits & BITS_EMERGENCY:
@@ -317,18 +318,42 @@ class RtdeUr5Driver(ArmDriver):
                                   "cause, then unlock it on the pendant or dashboard")
         if bits & (BIT_SAFEGUARD | BITS_FAULT):
             return SafetyFault(f"safety stop during {where} ({detail})")
-        robot_mode = int(self._r.getRobotMode())
         if robot_mode != ROBOT_MODE_RUNNING:
             return RobotNotReady(f"robot mode is {ROBOT_MODE_NAMES.get(robot_mode, robot_mode)}"
                                  f" during {where}, not RUNNING (power on and release the brakes)")
-        if int(self._r.getRuntimeState()) != RUNTIME_PLAYING:
+        if runtime_state != RUNTIME_PLAYING:
             return ProgramNotRunning(f"ur_rtde's control script is not running during {where} "
-                                     f"(runtime_state {int(self._r.getRuntimeState())}; stopped "
+                                     f"(runtime_state {runtime_state}; stopped "
                                      "by the watchdog, the pendant or a program error?)")
         if self._stuck_call is not None:
             return ConnectionLost(f"a previous controller call ({self._stuck_call}) never "
                                   "returned; reconnect")
         return None
+
+    def _read_status(self) -> tuple[int, int, int, int]:
+        """Safety status bits, safety mode, robot mode and runtime state. A safety stop pauses
+        the script and raises the safety bits in the same controller cycle, but the getters read
+        one variable each, so a read across two samples can show the pause without its cause:
+        a stop with no cause is read again from the next sample before it is believed."""
+        t, status = self._status_sample()
+        bits, _, robot_mode, runtime_state = status
+        stopped = robot_mode != ROBOT_MODE_RUNNING or runtime_state != RUNTIME_PLAYING
+        if stopped and not bits & _BITS_STOP:
+            deadline = time.monotonic() + self.stall_timeout_s
+            while self._r.getTimestamp() == t and time.monotonic() < deadline:
+                time.sleep(_POLL_S)
+            t, status = self._status_sample()
+        return status
+
+    def _status_sample(self) -> tuple[float, tuple[int, int, int, int]]:
+        r = self._r
+        for _ in range(3):
+            t = r.getTimestamp()
+            status = (int(r.getSafetyStatusBits()), int(r.getSafetyMode()),
+                      int(r.getRobotMode()), int(r.getRuntimeState()))
+            if r.getTimestamp() == t:
+                break
+        return t, status
 
     def _check(self, where: str) -> None:
         """Raise (after a best-effort stop) if the controller shows a fault."""
