@@ -1,4 +1,5 @@
 import json
+import re
 import subprocess
 import sys
 
@@ -12,8 +13,8 @@ from conftest import first_hit_z, read_obj
 from drake_crack.structures.build import (build_structure, check_watertight, gap_regions,
                                                  render_texture, TEXTURE_PX_PER_M, BAND_PX,
                                                  build_mesh, TriMesh)
-from drake_crack.structures.spec import (DEFAULT_NAMES, StructureSpecError, parse_spec,
-                                                random_spec, resolve_spec)
+from drake_crack.structures.spec import (DEFAULT_NAMES, RandomSpecRanges, StructureSpecError,
+                                         parse_spec, random_spec, resolve_spec)
 
 SPEC = {
     "name": "t01", "size": [0.15, 0.10, 0.012], "color": [0.78, 0.76, 0.72],
@@ -137,11 +138,54 @@ def test_resolve_accepts_a_default_name_or_a_path(tmp_path):
 def test_random_specs_are_valid_and_within_ranges(seed):
     spec = random_spec(1000 + seed)
     assert 1 <= len(spec.cracks) and len(spec.fakes) <= 3
-    for mark in (*spec.cracks, *spec.fakes):
-        assert np.all((mark.widths_m >= 0.0005 - 1e-9) & (mark.widths_m <= 0.003 + 1e-9))
+    ranges = RandomSpecRanges()
+    for marks, (lo, hi) in ((spec.cracks, ranges.width_m), (spec.fakes, ranges.fake_width_m)):
+        for mark in marks:
+            assert np.all((mark.widths_m >= lo - 1e-9) & (mark.widths_m <= hi + 1e-9))
+    for crack in spec.cracks:
+        # Wider cracks run deeper (to the part's thickness, where they are cut through).
+        assert crack.depths_m.min() >= min(spec.size_m[2],
+                                           ranges.depth_per_width * crack.widths_m.max()) - 1e-5
     mesh = build_mesh(spec)
     check_watertight(mesh)
     assert random_spec(1000 + seed).to_yaml() == spec.to_yaml()     # deterministic per seed
+
+
+def test_the_generator_draws_its_stated_width_range():
+    """0.1–10 mm log-uniform by default: the two decades equally often; a given range and the
+    uniform law are honoured; branches and points along a crack vary in width."""
+    rng = np.random.default_rng(0)
+    ranges = RandomSpecRanges()
+    w = np.array([ranges.draw_width_m(rng) for _ in range(4000)])
+    assert ranges.width_m == (0.0001, 0.010) and w.min() >= 0.0001 and w.max() <= 0.010
+    assert 0.46 < np.mean(w < 0.001) < 0.54
+    assert 0.46 < np.mean(w < 0.0001 * 10 ** 0.5) * 2 < 0.54     # half a decade, a quarter
+    uniform = RandomSpecRanges(width_m=(0.002, 0.005), width_distribution="uniform")
+    u = np.array([uniform.draw_width_m(rng) for _ in range(4000)])
+    assert u.min() >= 0.002 and u.max() <= 0.005 and 0.46 < np.mean(u < 0.0035) < 0.54
+    widest, narrowest, tapered, branch_differs = [], [], False, False
+    for seed in range(1000, 1060):
+        spec = random_spec(seed)
+        widths = [c.widths_m for c in spec.cracks]
+        widest.append(max(x.max() for x in widths))
+        narrowest.append(min(x.min() for x in widths))
+        tapered |= any(np.ptp(x) > 0 for x in widths)
+        regions = gap_regions(spec)
+        if len(regions) < len(spec.cracks):
+            branch_differs |= len({round(float(x.mean()), 6) for x in widths}) > 1
+    assert min(narrowest) < 0.0003 and max(widest) > 0.006
+    assert tapered and branch_differs
+    spec = random_spec(7, ranges=uniform)
+    assert all(np.all((c.widths_m >= 0.002) & (c.widths_m <= 0.005)) for c in spec.cracks)
+
+
+@pytest.mark.parametrize("field, value, message", [
+    ("width_m", (0.003, 0.001), "width_m: must be two numbers 0 < low <= high, got (0.003, 0.001)"),
+    ("width_distribution", "normal", "width_distribution: must be one of log-uniform, uniform"),
+    ("depth_per_width", -1.0, "depth_per_width: must be >= 0, got -1")])
+def test_bad_generator_ranges_are_named(field, value, message):
+    with pytest.raises(StructureSpecError, match=re.escape(message)):
+        RandomSpecRanges(**{field: value})
 
 
 def test_random_structures_cover_branched_curved_and_straight_cracks():
@@ -177,6 +221,16 @@ def test_cli_builds_a_spec_and_a_random_structure(tmp_path):
     done = run("random-structure", "--seed", "1234", "--out", str(tmp_path / "b"))
     assert done.returncode == 0, done.stderr
     assert (tmp_path / "b" / "ground_truth.json").exists()
+    done = run("random-structure", "--seed", "1234", "--spec-only", "--out",
+               str(tmp_path / "w.yaml"), "--crack-widths-mm", "4", "6")
+    assert done.returncode == 0, done.stderr
+    widths = [np.ravel(c["width"]) for c in yaml.safe_load((tmp_path / "w.yaml").read_text())[
+        "cracks"]]
+    assert all(np.all((w >= 0.004) & (w <= 0.006)) for w in widths)
+    done = run("random-structure", "--seed", "1234", "--out", str(tmp_path / "x"),
+               "--crack-widths-mm", "6", "4")
+    assert done.returncode == 2 and "--crack-widths-mm: must be 0 < LOW <= HIGH, got 6 4" in (
+        done.stderr)
     bad = json.loads(json.dumps(SPEC))
     bad["cracks"][0]["width"] = -1
     spec_path.write_text(yaml.safe_dump(bad))

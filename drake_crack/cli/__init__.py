@@ -8,10 +8,12 @@ import json
 import os
 import signal
 import sys
+from dataclasses import replace
 from pathlib import Path
 
 from drake_crack.errors import InputError, RunInterrupted, writable_folder
 from drake_crack.planning.lifting import DepthError
+from drake_crack.structures.spec import WIDTH_DISTRIBUTIONS, RandomSpecRanges
 from hw_ur5_rtde.errors import RobotFault
 from hw_ur5_rtde.emulator import EmulatorError
 from hw_ur5_rtde.gelsight_webcam import WebcamError
@@ -53,12 +55,16 @@ def _random_structure(args) -> int:
     from drake_crack.structures.spec import random_spec
 
     with_fakes = {"any": None, "yes": True, "no": False}[args.fakes]
-    spec = random_spec(args.seed, name=args.name, with_fakes=with_fakes)
+    spec = random_spec(args.seed, name=args.name, with_fakes=with_fakes,
+                       ranges=_spec_ranges(args))
     if args.spec_only:
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
-        out.write_text(f"# drake-crack random-structure --seed {args.seed} --fakes {args.fakes}\n"
-                       + spec.to_yaml())
+        widths = "".join(f" --{flag} {value}" for flag, value in (
+            ("crack-widths-mm", " ".join(f"{v:g}" for v in args.crack_widths_mm or ())),
+            ("width-distribution", args.width_distribution)) if value)
+        out.write_text(f"# drake-crack random-structure --seed {args.seed} --fakes {args.fakes}"
+                       f"{widths}\n" + spec.to_yaml())
         print(f"wrote spec {out}")
         return 0
     files = build_structure(spec, args.out)
@@ -89,17 +95,16 @@ def _make_dataset(args) -> int:
         first_seed = FIRST_SEED if args.first_seed is None else args.first_seed
         out = make_vision_dataset(args.out, args.n, first_seed=first_seed,
                                   scenario_path=args.scenario, workers=_workers(args),
-                                  ray_address=args.ray_address)
+                                  ray_address=args.ray_address, ranges=_spec_ranges(args))
         summary = json.loads((Path(out) / "dataset.json").read_text())
         print(f"vision data set: {summary['complete']} of {args.n} samples in "
               f"{Path(out).resolve()}" + (f"; failed: {'; '.join(summary['failed'])}"
                                           if summary["failed"] else ""))
     else:
-        from dataclasses import replace
-
         from drake_crack.tactile.dataset import VARIED, TactileDatasetParams, make_tactile_dataset
 
-        params = VARIED if args.sensor_variation else TactileDatasetParams()
+        params = replace(VARIED if args.sensor_variation else TactileDatasetParams(),
+                         ranges=_spec_ranges(args))
         if args.n is not None:
             params = replace(params, structures=args.n)
         if args.structures is not None:
@@ -275,6 +280,27 @@ def _add_sweep_arguments(p: argparse.ArgumentParser, what: str) -> None:
                         "starting one")
 
 
+def _add_width_arguments(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--crack-widths-mm", type=float, nargs=2, metavar=("LOW", "HIGH"),
+                   default=None, help="random structures' crack widths (default 0.1 10)")
+    p.add_argument("--width-distribution", choices=WIDTH_DISTRIBUTIONS, default=None,
+                   help="how crack widths are drawn (default log-uniform)")
+
+
+def _spec_ranges(args) -> RandomSpecRanges:
+    """The random structure generator's ranges with ``--crack-widths-mm`` (mm to m here) and
+    ``--width-distribution`` applied; a bad value is a one-line error naming the flag."""
+    ranges = RandomSpecRanges()
+    if args.crack_widths_mm is not None:
+        lo, hi = args.crack_widths_mm
+        if not (0.0 < lo <= hi):
+            raise InputError(f"--crack-widths-mm: must be 0 < LOW <= HIGH, got {lo:g} {hi:g}")
+        ranges = replace(ranges, width_m=(lo / 1000.0, hi / 1000.0))
+    if args.width_distribution is not None:
+        ranges = replace(ranges, width_distribution=args.width_distribution)
+    return ranges
+
+
 def _workers(args) -> int:
     """``--workers``, or its default: the cores when Ray is installed, else 1."""
     if args.workers is not None:
@@ -319,6 +345,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fakes", choices=("any", "yes", "no"), default="any",
                    help="painted fakes: any number (0-3), at least one, or none")
     p.add_argument("--spec-only", action="store_true", help="write only the spec YAML")
+    _add_width_arguments(p)
     p.set_defaults(func=_random_structure)
 
     p = sub.add_parser("snapshot", help="build the station, hold the arm, save camera images, "
@@ -350,6 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--structures", default=None,
                    help="tactile: a folder of structure specs touched besides the procedural "
                         "ones (e.g. make-photo-structures' parts: real crack outlines)")
+    _add_width_arguments(p)
     _add_sweep_arguments(p, "samples (vision) or structures (tactile) rendered")
     p.set_defaults(func=_make_dataset)
 

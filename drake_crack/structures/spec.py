@@ -49,6 +49,7 @@ Every validation error names the field, e.g. ``cracks[1].width[2]: must be > 0, 
 
 from __future__ import annotations
 
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -510,22 +511,61 @@ def resolve_spec(name_or_path: str | Path) -> StructureSpec:
 
 # --- random specs ----------------------------------------------------------------------------
 
+WIDTH_DISTRIBUTIONS = ("log-uniform", "uniform")
+# Widths are written to the micrometre: a tenth of the narrowest hairline the generator draws.
+WIDTH_DIGITS = 6
+
+
 @dataclass(frozen=True)
 class RandomSpecRanges:
-    """Ranges the random structure generator draws from (metres)."""
+    """Ranges the random structure generator draws from (metres).
+
+    Crack widths (``width_m``) span what an inspector meets, from 0.1 mm hairlines to 10 mm open
+    cracks, drawn log-uniform by default: each decade as likely as the next, so the hairlines
+    that vision struggles with are not drowned by the wide cracks. A crack's width varies along
+    it (``width_taper``, a factor per point) and a branch has its own width, a share
+    (``branch_width_ratio``) of its parent's. Wider cracks run deeper: the depth is at least
+    ``depth_per_width`` times the crack's widest point (capped by the part's thickness, where it
+    is cut through). Painted fakes keep the width of a marker line (``fake_width_m``)."""
 
     size_x_m: tuple[float, float] = (0.12, 0.18)
     size_y_m: tuple[float, float] = (0.08, 0.12)
     thickness_m: tuple[float, float] = (0.008, 0.015)
-    width_m: tuple[float, float] = (0.0005, 0.003)
+    width_m: tuple[float, float] = (0.0001, 0.010)
+    width_distribution: str = "log-uniform"
+    width_taper: tuple[float, float] = (0.5, 1.3)
+    branch_width_ratio: tuple[float, float] = (0.3, 1.0)
+    depth_per_width: float = 2.0
+    fake_width_m: tuple[float, float] = (0.0005, 0.003)
     n_cracks: tuple[int, int] = (1, 3)
     n_fakes: tuple[int, int] = (0, 3)
     n_stains: tuple[int, int] = (0, 3)
     crack_length_m: tuple[float, float] = (0.04, 0.11)
     crack_jitter_m: float = 0.0006
     fake_length_m: tuple[float, float] = (0.02, 0.07)
-    # Marks keep this clear of each other so their ground truth does not overlap.
+    # Marks keep this clear of each other (outline to outline) so their ground truth does not
+    # overlap.
     clearance_m: float = 0.004
+
+    def __post_init__(self):
+        for name in ("width_m", "fake_width_m", "width_taper", "branch_width_ratio"):
+            lo, hi = getattr(self, name)
+            if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
+                raise StructureSpecError(f"{name}: must be two numbers 0 < low <= high, got "
+                                         f"({lo:g}, {hi:g})")
+        if self.width_distribution not in WIDTH_DISTRIBUTIONS:
+            raise StructureSpecError(f"width_distribution: must be one of "
+                                     f"{', '.join(WIDTH_DISTRIBUTIONS)}, got "
+                                     f"{self.width_distribution!r}")
+        if not (math.isfinite(self.depth_per_width) and self.depth_per_width >= 0.0):
+            raise StructureSpecError(f"depth_per_width: must be >= 0, got "
+                                     f"{self.depth_per_width:g}")
+
+    def draw_width_m(self, rng: np.random.Generator) -> float:
+        lo, hi = self.width_m
+        if self.width_distribution == "uniform":
+            return float(rng.uniform(lo, hi))
+        return float(np.exp(rng.uniform(np.log(lo), np.log(hi))))
 
 
 def _random_path(rng: np.random.Generator, start: np.ndarray, heading: float, length: float,
@@ -552,14 +592,13 @@ def _random_path(rng: np.random.Generator, start: np.ndarray, heading: float, le
     return fine + normal * offsets[:, None]
 
 
-def _random_widths(rng: np.random.Generator, n: int, ranges: RandomSpecRanges
-                   ) -> float | list[float]:
-    """One width for the whole mark, or a width per point (a crack that narrows and widens)."""
-    w = rng.uniform(*ranges.width_m)
+def _random_widths(rng: np.random.Generator, n: int, w: float, bounds_m: tuple[float, float],
+                   taper: tuple[float, float]) -> float | list[float]:
+    """Width ``w`` for the whole mark, or a width per point about it (a crack that narrows and
+    widens), within ``bounds_m``."""
     if rng.random() < 0.5:
-        return round(float(w), 5)
-    taper = np.clip(w * rng.uniform(0.5, 1.3, n), ranges.width_m[0], ranges.width_m[1])
-    return round_list(taper, 5)
+        return round(float(w), WIDTH_DIGITS)
+    return round_list(np.clip(w * rng.uniform(*taper, n), *bounds_m), WIDTH_DIGITS)
 
 
 def round_list(values, digits: int = 5) -> list:
@@ -569,8 +608,8 @@ def round_list(values, digits: int = 5) -> list:
 def random_spec(seed: int, name: str | None = None, with_fakes: bool | None = None,
                 ranges: RandomSpecRanges = RandomSpecRanges(), max_tries: int = 200
                 ) -> StructureSpec:
-    """Draw a valid spec: straight, curved and branched cracks, widths within ``ranges.width_m``,
-    painted fakes (none when ``with_fakes`` is False; at least one when True)."""
+    """Draw a valid spec: straight, curved and branched cracks, widths within ``ranges.width_m``
+    (fakes' within ``ranges.fake_width_m``), painted fakes (none when ``with_fakes`` is False; at least one when True)."""
     rng = np.random.default_rng(seed)
     sx = round(rng.uniform(*ranges.size_x_m), 4)
     sy = round(rng.uniform(*ranges.size_y_m), 4)
@@ -583,17 +622,17 @@ def random_spec(seed: int, name: str | None = None, with_fakes: bool | None = No
         "cracks": [], "fakes": [], "stains": [], "texture_seed": int(seed),
     }
     part = Polygon([(-sx / 2, -sy / 2), (sx / 2, -sy / 2), (sx / 2, sy / 2), (-sx / 2, sy / 2)])
-    inner = part.buffer(-EDGE_MARGIN_M - ranges.width_m[1])
     occupied = []
 
-    def place(length_range, jitter_m: float, with_branch: bool) -> list[dict] | None:
+    def place(length_range, jitter_m: float, with_branch: bool, width_m: float,
+              width_bounds_m: tuple[float, float]) -> list[dict] | None:
         for _ in range(max_tries):
             start = np.array([rng.uniform(-sx / 2, sx / 2), rng.uniform(-sy / 2, sy / 2)])
             heading = rng.uniform(-np.pi, np.pi)
             curvature = 0.0 if rng.random() < 0.3 else rng.uniform(0.1, 0.5)
             main = _random_path(rng, start, heading, rng.uniform(*length_range), curvature,
                                 jitter_m)
-            paths = [main]
+            paths, widths = [main], [width_m]
             if with_branch and len(main) >= 3:
                 k = int(rng.integers(1, len(main) - 1))
                 seg = main[k + 1] - main[k - 1]
@@ -603,25 +642,35 @@ def random_spec(seed: int, name: str | None = None, with_fakes: bool | None = No
                                       rng.uniform(0.3, 0.6) * LineString(main).length, 0.2,
                                       jitter_m)
                 paths.append(branch)
+                widths.append(max(width_bounds_m[0],
+                                  width_m * rng.uniform(*ranges.branch_width_ratio)))
+            marks = [{"points": [round_list(p, 5) for p in path],
+                      "width": _random_widths(rng, len(path), w, width_bounds_m,
+                                              ranges.width_taper)}
+                     for path, w in zip(paths, widths)]
+            half_width = max(float(np.max(m["width"])) for m in marks) / 2
             lines = [LineString(p) for p in paths]
+            inner = part.buffer(-EDGE_MARGIN_M - half_width)
             if not all(inner.contains(line) and line.is_simple for line in lines):
                 continue
             if len(lines) == 2 and lines[0].intersection(lines[1]).length > 0:
                 continue
-            region = unary_union(lines).buffer(ranges.clearance_m)
+            region = unary_union(lines).buffer(ranges.clearance_m / 2 + half_width)
             if any(region.intersects(o) for o in occupied):
                 continue
             occupied.append(region)
-            return [{"points": [round_list(p, 5) for p in path],
-                     "width": _random_widths(rng, len(path), ranges)} for path in paths]
+            return marks
         return None
 
     for _ in range(int(rng.integers(ranges.n_cracks[0], ranges.n_cracks[1] + 1))):
         marks = place(ranges.crack_length_m, ranges.crack_jitter_m,
-                      with_branch=rng.random() < 0.35)
+                      with_branch=rng.random() < 0.35, width_m=ranges.draw_width_m(rng),
+                      width_bounds_m=ranges.width_m)
         if marks is None:
             continue
-        depth = round(t if rng.random() < 0.5 else rng.uniform(0.4, 0.9) * t, 5)
+        depth = t if rng.random() < 0.5 else rng.uniform(0.4, 0.9) * t
+        widest = max(float(np.max(m["width"])) for m in marks)
+        depth = round(min(t, max(depth, ranges.depth_per_width * widest)), 5)
         for mark in marks:
             mark["depth"] = depth
             data["cracks"].append(mark)
@@ -630,7 +679,9 @@ def random_spec(seed: int, name: str | None = None, with_fakes: bool | None = No
         lo = max(lo, 1)
     n_fakes = 0 if with_fakes is False else int(rng.integers(lo, hi + 1))
     for _ in range(n_fakes):
-        marks = place(ranges.fake_length_m, 0.0, with_branch=False)
+        marks = place(ranges.fake_length_m, 0.0, with_branch=False,
+                      width_m=float(rng.uniform(*ranges.fake_width_m)),
+                      width_bounds_m=ranges.fake_width_m)
         if marks is None:
             continue
         marks[0]["color"] = round_list(rng.uniform(0.05, 0.25) * np.ones(3)

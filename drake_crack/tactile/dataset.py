@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import json
 import os
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import cv2
@@ -33,7 +33,7 @@ from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
 from drake_crack.scenario import load_scenario
 from drake_crack.station.gelsight import GELSIGHT, webcam_K
 from drake_crack.geometry import polygon_mask
-from drake_crack.structures.spec import load_spec, random_spec, spec_files
+from drake_crack.structures.spec import RandomSpecRanges, load_spec, random_spec, spec_files
 from drake_crack.sweep import run_jobs
 from drake_crack.tactile.probe import KinematicProbe
 from drake_crack.station.gelsight_image import TactileRenderer
@@ -64,6 +64,8 @@ class TactileDatasetParams:
     # A folder of structure specs touched besides the procedural structures, e.g. real crack
     # outlines from ``make-photo-structures``; split by structure with ``train_fraction`` too.
     spec_dir: str | None = None
+    # What the procedural structures draw from (crack widths among them).
+    ranges: RandomSpecRanges = field(default_factory=RandomSpecRanges)
 
 
 # The data set with a real sensor's variations (issue 22): presses across the GelSight's working
@@ -111,7 +113,7 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
     if done_marker.exists():
         return int(done_marker.read_text())
     if k < params.structures:
-        spec = random_spec(seed, name=f"t{seed}")
+        spec = random_spec(seed, name=f"t{seed}", ranges=params.ranges)
         (out / "specs").mkdir(parents=True, exist_ok=True)
         spec_path = out / "specs" / f"{seed}.yaml"
         spec_path.write_text(spec.to_yaml())

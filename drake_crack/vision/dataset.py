@@ -31,7 +31,7 @@ import numpy as np
 
 from drake_crack.scenario import LightConfig, OccluderConfig, Scenario, load_scenario
 from drake_crack.station.capture import capture_rgbd
-from drake_crack.structures.spec import random_spec
+from drake_crack.structures.spec import RandomSpecRanges, random_spec
 from drake_crack.sweep import run_jobs
 from drake_crack.vision.errors import DatasetError
 from drake_crack.vision.labels import camera_labels
@@ -128,12 +128,14 @@ def _atomic_write_json(path: Path, data: dict) -> None:
     os.replace(tmp, path)
 
 
-def make_sample(out: Path, seed: int, base: Scenario) -> None:
-    """Renders sample ``seed`` into ``out``; does nothing when it is already complete."""
+def make_sample(out: Path, seed: int, base: Scenario,
+                ranges: RandomSpecRanges = RandomSpecRanges()) -> None:
+    """Renders sample ``seed`` into ``out`` (its structure drawn from ``ranges``); does nothing
+    when it is already complete."""
     meta_path = out / "meta" / f"{seed}.json"
     if meta_path.exists():
         return
-    spec = random_spec(seed, name=f"v{seed}", with_fakes=False)
+    spec = random_spec(seed, name=f"v{seed}", with_fakes=False, ranges=ranges)
     spec_path = out / "specs" / f"{seed}.yaml"
     spec_path.write_text(spec.to_yaml())
     scenario = randomized_scenario(base, seed, spec_path)
@@ -151,14 +153,16 @@ def make_sample(out: Path, seed: int, base: Scenario) -> None:
         "occluders": len(scenario.occluders)})
 
 
-def sample_job(out: str, seed: int, scenario_path: str | None) -> None:
+def sample_job(out: str, seed: int, scenario_path: str | None,
+               ranges: RandomSpecRanges) -> None:
     """One sample as a sweep job (``drake_crack.sweep``)."""
-    make_sample(Path(out), seed, load_scenario(scenario_path))
+    make_sample(Path(out), seed, load_scenario(scenario_path), ranges)
 
 
 def make_vision_dataset(out_dir: str | Path, n: int, first_seed: int = FIRST_SEED,
                         scenario_path: str | None = None, workers: int = 1,
-                        ray_address: str | None = None) -> Path:
+                        ray_address: str | None = None,
+                        ranges: RandomSpecRanges = RandomSpecRanges()) -> Path:
     """Makes (or completes) ``n`` samples with seeds ``first_seed … first_seed + n − 1``, as
     sweep jobs (``drake_crack.sweep``: in this process, or on Ray with ``workers`` /
     ``ray_address``). A sample that fails is reported (``failed/<seed>.txt``) and the others
@@ -176,7 +180,8 @@ def make_vision_dataset(out_dir: str | Path, n: int, first_seed: int = FIRST_SEE
     # Each render leaves some 30–50 MB behind in the process (500 images in one process ran a
     # 24 GiB machine out of memory): worker processes are replaced every RECYCLE_EVERY images.
     results = run_jobs(sample_job, [(str(s), {"out": str(out.resolve()), "seed": s,
-                                              "scenario_path": scenario_path}) for s in todo],
+                                              "scenario_path": scenario_path,
+                                              "ranges": ranges}) for s in todo],
                        workers=workers, ray_address=ray_address, desc="vision samples",
                        unit="img", recycle_every=RECYCLE_EVERY)
     failures = []
@@ -189,6 +194,6 @@ def make_vision_dataset(out_dir: str | Path, n: int, first_seed: int = FIRST_SEE
     _atomic_write_json(out / "dataset.json", {
         "kind": "vision", "first_seed": first_seed, "n": n,
         "complete": n - len(failures), "failed": failures,
-        "randomization": asdict(VisionRandomization()),
+        "randomization": asdict(VisionRandomization()), "structure_ranges": asdict(ranges),
         "scenario": scenario_path or "diagrams/sim_default.yaml"})
     return out
