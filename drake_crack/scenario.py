@@ -396,7 +396,12 @@ class PlannerConfig:
 
     The part's top-face outline: pixels within ``top_face_tolerance_mm`` of the cracks' level,
     closed over ``top_face_close_px`` (cracks, dropouts), the level taken from a ring
-    ``crack_ring_px`` (inner, outer) pixels around the crack pixels."""
+    ``crack_ring_px`` (inner, outer) pixels around the crack pixels.
+
+    A wide crack — an edge whose mask is wider than ``wide_gap_share`` of the GelSight view's
+    short side (its median over the edge) — is touched with the view turned across it: the long
+    side spans the gap, so both walls and their rims fall inside the view (up to a gap of nearly
+    the long side), and its contacts are spaced by ``spacing_fraction`` of the short side."""
 
     spacing_fraction: float = 0.8
     spur_prune_mm: float = 2.0
@@ -414,6 +419,7 @@ class PlannerConfig:
     top_face_tolerance_mm: float = 3.0
     top_face_close_px: int = 9
     crack_ring_px: list[int] = _list(5, 15)
+    wide_gap_share: float = 0.6
 
 
 @dataclass
@@ -850,6 +856,9 @@ def validate(scenario: Scenario) -> Scenario:
     if not 0 < s.planner.spacing_fraction <= 1:
         raise ScenarioError(f"planner.spacing_fraction: must be in (0, 1], "
                             f"got {s.planner.spacing_fraction}")
+    if not 0 < s.planner.wide_gap_share <= 1:
+        raise ScenarioError(f"planner.wide_gap_share: must be in (0, 1], "
+                            f"got {s.planner.wide_gap_share}")
     if not s.planner.depth_inlier_mm > 0:
         raise ScenarioError(f"planner.depth_inlier_mm: must be > 0, "
                             f"got {s.planner.depth_inlier_mm}")

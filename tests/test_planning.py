@@ -324,3 +324,33 @@ def test_fragments_cut_askew_join_within_the_offset():
     assert askew.joins == 1 and len(askew.edges) == 1, askew.message
     by_angle = plan_contacts(mask, depth, K, X_WC, replace(PARAMS, join_offset_mm=0.0))
     assert by_angle.joins == 0 and len(by_angle.edges) == 2, by_angle.message
+
+
+@pytest.mark.parametrize("width_mm", [6.0, 9.0])
+def test_a_wide_gap_gets_contacts_whose_views_hold_both_walls(width_mm):
+    """Wide gaps (issue 25): a 6 mm gap runs along the view's long side with both walls inside
+    its short side; a 9 mm one (past ``wide_gap_share`` of the short side) is touched with the
+    view turned across it, both walls inside the long side, contacts spaced by the short side."""
+    from drake_crack.station.gelsight import GELSIGHT
+
+    half_px = width_mm / 2 / (0.33 * 1000 / K[0, 0])      # at the camera's 0.33 m
+    mask = np.zeros((H, W), bool)
+    mask[int(round(360 - half_px)):int(round(360 + half_px)), 400:800] = True
+    plan = plan_contacts(mask, plane_depth(), K, X_WC, PARAMS)
+    walls_W = [lift_exact(np.array([[400.0, 360 + s * half_px], [800.0, 360 + s * half_px]]))
+               for s in (-1, 1)]
+    along_W = walls_W[0][1] - walls_W[0][0]
+    along_W /= np.linalg.norm(along_W)
+    wide = width_mm > PARAMS.wide_gap_share * GELSIGHT.view_height_m * 1e3
+    assert plan.wide_edges == ({0} if wide else set())
+    # The view's side along the crack, and the one across it that must hold both walls.
+    along, across = (1, 0) if wide else (0, 1)
+    half_view_m = (GELSIGHT.view_width_m if wide else GELSIGHT.view_height_m) / 2
+    for contact in plan.contacts:
+        assert abs(contact.R_W[:, along] @ along_W) > np.cos(np.radians(10))
+        for wall in walls_W:
+            across_m = (wall[0] - contact.p_W) @ contact.R_W[:, across]
+            assert width_mm / 2e3 - 0.001 < abs(across_m) < half_view_m - 0.001
+    p_W = np.array(sorted((c.p_W for c in plan.contacts), key=lambda p: p @ along_W))
+    assert np.diff(p_W @ along_W).max() <= spacing_m(PARAMS, wide) + 1e-9
+    assert len(plan.contacts) >= 3

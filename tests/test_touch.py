@@ -186,3 +186,54 @@ def test_passive_raster_covers_the_part_with_several_rotations():
     assert np.diff(xs).max() <= 0.014 * 0.8 + 1e-9
 
 
+
+
+WIDE_GAP = {
+    "name": "wide_gap", "size": [0.12, 0.08, 0.01], "color": [0.75, 0.73, 0.70],
+    "cracks": [{"points": [[-0.05, 0.0], [0.05, 0.0]], "width": 0.006, "depth": 0.01}],
+}
+
+
+@pytest.fixture(scope="module")
+def wide_gap_run(tmp_path_factory):
+    """Presses centred on a 6 mm gap cut through a part (issue 25), the gap along the view's
+    long side and across it."""
+    import yaml
+
+    folder = tmp_path_factory.mktemp("wide_gap")
+    spec_path = folder / "wide_gap.yaml"
+    spec_path.write_text(yaml.safe_dump(WIDE_GAP))
+    scenario = load_scenario()
+    scenario.structure.spec = str(spec_path)
+    info = station_info(scenario)
+    across = RotationMatrix.MakeZRotation(np.pi / 2)
+    targets = TouchTargets(True, (
+        _target(info, (-0.02, 0.0), 0, "gap along the long side"),
+        TouchTarget(RigidTransform(DOWN @ across, info.X_WS.multiply(np.array([0.02, 0.0, 0.0]))),
+                    1, label="gap across the long side"),
+    ))
+    diagram = MakeTouchDiagram(MakeStation(scenario), scenario, targets, run_dir=folder / "run")
+    context = diagram.CreateDefaultContext()
+    simulator = Simulator(diagram, context)
+    while diagram.GetOutputPort("done").Eval(context)[0] < 1.0 and context.get_time() < 20.0:
+        simulator.AdvanceTo(context.get_time() + 0.008)
+    log = diagram.GetOutputPort("touch_log").Eval(context)
+    return {r.label: r for r in log.records}
+
+
+@pytest.mark.parametrize("label", ["gap along the long side", "gap across the long side"])
+def test_a_pressed_pad_over_a_wide_gap_latches_on_the_rims(wide_gap_run, label):
+    """The pad bridges the gap: the press stops on the two rims at the top face's height (the
+    surface it finds is the planned one, not the gap's floor 10 mm down), and the gel touches
+    the rims on both sides of an untouched strip the gap's width."""
+    from drake_crack.station.gelsight import GELSIGHT
+
+    r = wide_gap_run[label]
+    assert r.reason == FORCE_THRESHOLD and r.captured
+    assert abs(r.surface_offset_m) < 0.0003
+    touched = r.height_map > 0
+    # Pixel columns (gap across the long side) or rows (along it) that the gel reaches.
+    profile = touched.mean(axis=0 if label.endswith("across the long side") else 1)
+    untouched_mm = (profile < 0.05).sum() * GELSIGHT.view_width_m / GELSIGHT.image_width_px * 1e3
+    assert 5.0 < untouched_mm < 7.0
+    assert profile[0] > 0.9 and profile[-1] > 0.9

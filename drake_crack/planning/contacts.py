@@ -8,7 +8,9 @@ the whole edge is covered; key points shared by several edges carry one contact.
 
 Orientation: the view's long side is turned parallel to the vector towards the nearest contact,
 as in the paper — but only among contacts on the same edge(s), so a parallel crack nearby cannot
-turn the sensor across its own crack. The pad normal is opposite the local surface normal fitted
+turn the sensor across its own crack. On a wide crack (``planner.wide_gap_share``) the view is
+turned across it instead, so that both walls fall inside it, and its contacts are spaced by the
+short side. The pad normal is opposite the local surface normal fitted
 to the depth, so tilted and curved surfaces are touched perpendicularly (the paper's future work).
 
 Pure functions: no Drake systems here (``drake_crack.planning.system`` wraps them).
@@ -32,9 +34,28 @@ from drake_crack.station.gelsight import GELSIGHT
 EMPTY_MASK_MESSAGE = "empty crack mask: no crack candidate, nothing to touch"
 
 
-def spacing_m(params: PlannerConfig) -> float:
-    """The largest distance between neighbouring contacts on an edge (m)."""
-    return params.spacing_fraction * GELSIGHT.view_width_m
+def spacing_m(params: PlannerConfig, wide: bool = False) -> float:
+    """The largest distance between neighbouring contacts on an edge (m): a share of the view's
+    side that lies along the crack (the short side on a wide crack, whose view is turned)."""
+    side_m = GELSIGHT.view_height_m if wide else GELSIGHT.view_width_m
+    return params.spacing_fraction * side_m
+
+
+def is_wide(width_m: float, params: PlannerConfig) -> bool:
+    """Whether a crack this wide is touched with the view turned across it."""
+    return width_m > params.wide_gap_share * GELSIGHT.view_height_m
+
+
+def mask_width_m(mask_distance_px: np.ndarray, edge_pixels: np.ndarray,
+                 polyline_W: np.ndarray) -> float:
+    """The median width of the mask along an edge (m): twice the distance from its skeleton
+    pixels to the background, times the edge's world length per pixel step."""
+    steps_px = np.linalg.norm(np.diff(edge_pixels, axis=0), axis=1).sum()
+    if steps_px == 0:
+        return 0.0
+    pitch_m = _polyline_length(polyline_W) / steps_px
+    return float(2.0 * np.median(mask_distance_px[edge_pixels[:, 0], edge_pixels[:, 1]])
+                 * pitch_m)
 
 
 @dataclass(frozen=True)
@@ -68,6 +89,7 @@ class ContactPlan:
     message: str = ""
     capture_time_s: float = float("nan")     # of the capture it was planned from (the system's)
     joins: int = 0                           # fragments joined across gaps (``find_joins``)
+    wide_edges: set[int] = field(default_factory=set)   # touched with the view turned across
 
     def __deepcopy__(self, memo) -> "ContactPlan":
         # A published plan is never changed; Drake clones the planner's state on every poll, and
@@ -184,13 +206,17 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
 
     # Contacts per edge; key points are keyed by node so edges meeting there share one contact.
     slots: dict[tuple, dict] = {}
+    distance_px = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5)
     for edge_id, i in enumerate(keep):
         pix = graph.edges[i]
         polyline = p_img[pix[:, 0], pix[:, 1]]
         plan.edges[edge_id] = polyline
         plan.edge_pixels[edge_id] = pix
+        wide = is_wide(mask_width_m(distance_px, pix, polyline), params)
+        if wide:
+            plan.wide_edges.add(edge_id)
         a, b = graph.edge_nodes[i]
-        chosen = select_along(polyline, spacing_m(params))
+        chosen = select_along(polyline, spacing_m(params, wide))
         for k in chosen:
             if k == 0 or k == len(pix) - 1:
                 node = a if k == 0 else b
@@ -223,7 +249,10 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
             edge_pixels = plan.edge_pixels[slot["edges"][0]]
             ends = p_img[edge_pixels[[0, -1], 0], edge_pixels[[0, -1], 1]]
             towards = ends[1] - ends[0]
-        plan.contacts.append(Contact(p_W=p.copy(), R_W=_frame(n, towards), edge=slot["edges"][0],
+        R_W = _frame(n, towards)
+        if any(e in plan.wide_edges for e in slot["edges"]):
+            R_W = np.column_stack([R_W[:, 1], -R_W[:, 0], R_W[:, 2]])
+        plan.contacts.append(Contact(p_W=p.copy(), R_W=R_W, edge=slot["edges"][0],
                                      edges=tuple(slot["edges"]), pixel_rc=(r, c),
                                      kind=slot["kind"]))
     plan.message = (f"{len(plan.contacts)} contacts on {len(plan.edges)} edges "
