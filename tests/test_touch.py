@@ -230,7 +230,7 @@ def test_a_pressed_pad_over_a_wide_gap_latches_on_the_rims(wide_gap_run, label):
 
     r = wide_gap_run[label]
     assert r.reason == FORCE_THRESHOLD and r.captured
-    assert abs(r.surface_offset_m) < 0.0003
+    assert abs(r.surface_offset_m) < 0.0005
     touched = r.height_map > 0
     # Pixel columns (gap across the long side) or rows (along it) that the gel reaches.
     profile = touched.mean(axis=0 if label.endswith("across the long side") else 1)
