@@ -155,6 +155,12 @@ def test_seeds_and_counts_are_refused_not_changed(capsys, tmp_path):
                       "--out", tmp_path / "d"], "--structures: only for make-dataset tactile")
     _refused(capsys, ["make-dataset", "vision", "--n", "2", "--first-seed", "0",
                       "--out", tmp_path / "d"], "first_seed (--first-seed): 0 overlaps")
+    _refused(capsys, ["make-dataset", "tactile", "--crack-widths-mm", "3", "0.5",
+                      "--out", tmp_path / "tw"], "--crack-widths-mm: must be 0 < LOW <= HIGH")
+    assert not (tmp_path / "tw").exists() or not any((tmp_path / "tw").iterdir())
+    _refused(capsys, ["bench", "--tactile-weights", tmp_path / "none.safetensors",
+                      "--out", tmp_path / "b"], "--tactile-weights:", "is not a file")
+    assert not (tmp_path / "b").exists() or not any((tmp_path / "b").iterdir())
     assert not (tmp_path / "d" / "images").exists() or not any((tmp_path / "d" /
                                                                  "images").iterdir())
 

@@ -203,12 +203,18 @@ def _bench(args) -> int:
     from drake_crack.evaluation.bench import markdown_tables, run_bench
     from drake_crack.tactile.evaluate import evaluate_tactile
 
+    from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
+
+    weights = args.tactile_weights or DEFAULT_TACTILE_WEIGHTS
+    if not Path(weights).is_file():
+        raise InputError(f"--tactile-weights: {weights} is not a file")
     tactile = None
     if Path(args.tactile_data, "test").exists():
-        tactile = {k: v for k, v in evaluate_tactile(data_dir=args.tactile_data,
+        tactile = {k: v for k, v in evaluate_tactile(weights, data_dir=args.tactile_data,
                                                      out_dir=None).items() if k != "per_image"}
     result = run_bench(tuple(args.structures), tuple(args.seeds), tuple(args.passive),
-                       args.out, tactile, args.scenario, _workers(args), args.ray_address)
+                       args.out, tactile, args.scenario, _workers(args), args.ray_address,
+                       weights)
     for failure in result["failed"]:
         print(f"bench: {failure['structure']} seed {failure['seed']} failed: "
               f"{failure['traceback'].strip().splitlines()[-1]} (traceback in bench.json)",
@@ -447,6 +453,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--passive", nargs="*", default=["s06"],
                    help="structures that also get the passive scan (at the first seed)")
     p.add_argument("--tactile-data", default="data/tactile")
+    p.add_argument("--tactile-weights", default=None,
+                   help="tactile weights of every run and of Table I (default: the shipped ones)")
     p.add_argument("--scenario", default=None,
                    help="the scenario of every run (default diagrams/sim_default.yaml; a CB3: "
                         "diagrams/sim_cb3.yaml)")

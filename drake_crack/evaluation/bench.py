@@ -23,6 +23,7 @@ from drake_crack.scenario import load_scenario
 from drake_crack.station.gelsight import GELSIGHT
 from drake_crack.structures.spec import DEFAULT_NAMES, resolve_spec, spec_files
 from drake_crack.sweep import SweepInterrupted, run_jobs
+from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
 
 
 def _mean_sd(values) -> dict:
@@ -142,21 +143,24 @@ def expand_structures(entries) -> list[str]:
 
 
 def bench_job(scenario_path: str | None, scenario: str, entry: str, seed: int, method: str,
-              folder: str) -> dict:
+              folder: str, tactile_weights: str = str(DEFAULT_TACTILE_WEIGHTS)) -> dict:
     """One bench run (a sweep job): its ``metrics.json``. Resumes: a run finished on the same
-    scenario is kept; anything else (a run that did not finish) is done again from the start."""
+    scenario with the same tactile weights is kept; anything else (a run that did not finish)
+    is done again from the start."""
     metrics_path = Path(folder) / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else None
-    if metrics is None or metrics.get("scenario") != scenario:
+    if (metrics is None or metrics.get("scenario") != scenario
+            or metrics.get("tactile_weights", str(DEFAULT_TACTILE_WEIGHTS)) != tactile_weights):
         metrics = run_inspection(scenario_path, structure=entry, method=method, seed=seed,
-                                 out_dir=folder, overwrite=True)
+                                 out_dir=folder, overwrite=True, tactile_weights=tactile_weights)
     return metrics
 
 
 def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s06",),
               out_dir: str | Path = "runs/bench", tactile_eval: dict | None = None,
               scenario_path: str | None = None, workers: int = 1,
-              ray_address: str | None = None) -> dict:
+              ray_address: str | None = None,
+              tactile_weights: str | Path = DEFAULT_TACTILE_WEIGHTS) -> dict:
     """Every structure × seed as a sweep job (``drake_crack.sweep``: in this process, or on Ray
     with ``workers`` / ``ray_address``), then the tables over the runs that finished; a run
     that failed is in ``failed`` with its traceback. Ctrl-C writes what finished and stops."""
@@ -181,7 +185,8 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
                       and seed == seeds[0] else "active")
             planned.append((f"{name}_{seed}", {
                 "scenario_path": scenario_path, "scenario": str(scenario), "entry": entry,
-                "seed": seed, "method": method, "folder": str(out / f"{name}_{seed}")},
+                "seed": seed, "method": method, "folder": str(out / f"{name}_{seed}"),
+                "tactile_weights": str(tactile_weights)},
                 {"structure": name, "seed": seed, "method": method,
                  "with_fakes": specs[entry].has_fakes}))
     interrupted = False
@@ -196,7 +201,8 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
     failed = [{**about, "traceback": results[key].error} for key, _, about in planned
               if key in results and not results[key].ok]
     result = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
-              "scenario": str(scenario), "workers": workers, "ray_address": ray_address,
+              "scenario": str(scenario), "tactile_weights": str(tactile_weights),
+              "workers": workers, "ray_address": ray_address,
               "wall_s": round(time.perf_counter() - started, 1),
               "structures": [specs[e].name for e in structures], "seeds": list(seeds),
               "passive_structures": list(passive_structures),

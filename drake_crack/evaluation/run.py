@@ -291,7 +291,7 @@ def run_inspection(scenario_path: str | None = None, structure: str | None = Non
     out = prepare_run_folder(out_dir, overwrite)
     status = RunStatus(out, method)
     result: dict = {"scenario": str(scenario_path or "diagrams/sim_default.yaml"),
-                    "seed": scenario.random_seed, "noise": _noise(scenario), "detection": {},
+                    "tactile_weights": str(tactile_weights), "seed": scenario.random_seed, "noise": _noise(scenario), "detection": {},
                     "edges": {}, "reconstruction": {}, "touches": {},
                     "structure_notes": spec.notes()}
     try:
