@@ -202,7 +202,6 @@ def _inspect(args) -> int:
 def _bench(args) -> int:
     from drake_crack.evaluation.bench import markdown_tables, run_bench
     from drake_crack.tactile.evaluate import evaluate_tactile
-
     from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
 
     weights = args.tactile_weights or DEFAULT_TACTILE_WEIGHTS
@@ -287,10 +286,13 @@ def _add_sweep_arguments(p: argparse.ArgumentParser, what: str) -> None:
 
 
 def _add_width_arguments(p: argparse.ArgumentParser) -> None:
+    default = RandomSpecRanges()
+    low_mm, high_mm = (1000.0 * w for w in default.width_m)
     p.add_argument("--crack-widths-mm", type=float, nargs=2, metavar=("LOW", "HIGH"),
-                   default=None, help="random structures' crack widths (default 0.1 10)")
+                   default=None,
+                   help=f"random structures' crack widths (default {low_mm:g} {high_mm:g})")
     p.add_argument("--width-distribution", choices=WIDTH_DISTRIBUTIONS, default=None,
-                   help="how crack widths are drawn (default log-uniform)")
+                   help=f"how crack widths are drawn (default {default.width_distribution})")
 
 
 def _spec_ranges(args) -> RandomSpecRanges:
@@ -299,7 +301,7 @@ def _spec_ranges(args) -> RandomSpecRanges:
     ranges = RandomSpecRanges()
     if args.crack_widths_mm is not None:
         lo, hi = args.crack_widths_mm
-        if not (0.0 < lo <= hi):
+        if not (0.0 < lo <= hi < float("inf")):
             raise InputError(f"--crack-widths-mm: must be 0 < LOW <= HIGH, got {lo:g} {hi:g}")
         ranges = replace(ranges, width_m=(lo / 1000.0, hi / 1000.0))
     if args.width_distribution is not None:

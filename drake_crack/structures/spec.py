@@ -609,7 +609,8 @@ def random_spec(seed: int, name: str | None = None, with_fakes: bool | None = No
                 ranges: RandomSpecRanges = RandomSpecRanges(), max_tries: int = 200
                 ) -> StructureSpec:
     """Draw a valid spec: straight, curved and branched cracks, widths within ``ranges.width_m``
-    (fakes' within ``ranges.fake_width_m``), painted fakes (none when ``with_fakes`` is False; at least one when True)."""
+    (fakes' within ``ranges.fake_width_m``), painted fakes (none when ``with_fakes`` is False;
+    at least one when True)."""
     rng = np.random.default_rng(seed)
     sx = round(rng.uniform(*ranges.size_x_m), 4)
     sy = round(rng.uniform(*ranges.size_y_m), 4)
