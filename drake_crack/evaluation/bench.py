@@ -229,7 +229,7 @@ def markdown_tables(result: dict) -> str:
     if t1:
         lines += ["Table I — tactile segmentation (held-out structures)", "",
                   "| model | images | IoU | TP rate | paper |", "|---|---|---|---|---|",
-                  f"| ResNet-18 OS16, 320×240 (CPU default) | {t1['test_images']} | "
+                  f"| `{Path(t1['weights']).name}` | {t1['test_images']} | "
                   f"{t1['iou']:.3f} | {100 * t1['tp_rate']:.2f} % | 0.97 / 98.87 % |", ""]
     lines += ["Table II — detection", "", "| modality | fakes | pixAcc | IoU | paper pixAcc / IoU |",
               "|---|---|---|---|---|"]
