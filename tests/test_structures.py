@@ -2,6 +2,7 @@ import json
 import re
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -236,3 +237,24 @@ def test_cli_builds_a_spec_and_a_random_structure(tmp_path):
     spec_path.write_text(yaml.safe_dump(bad))
     done = run("make-structure", str(spec_path), "--out", str(tmp_path / "c"))
     assert done.returncode == 2 and "cracks[0].width: must be > 0" in done.stderr
+
+
+def _build_in_cache(spec_yaml: str) -> str:
+    from drake_crack.structures.build import structure_files
+
+    return str(structure_files(parse_spec(yaml.safe_load(spec_yaml))).folder)
+
+
+def test_workers_building_one_new_structure_at_once_all_get_it(tmp_path, monkeypatch):
+    """Sweep workers on one machine build the same new structure together: every one gets the
+    finished folder, and no staging folder is left behind."""
+    from concurrent.futures import ProcessPoolExecutor
+
+    monkeypatch.setenv("DRAKE_CRACK_CACHE", str(tmp_path / "cache"))
+    spec_yaml = yaml.safe_dump({**SPEC, "name": "raced"})
+    with ProcessPoolExecutor(3) as pool:
+        folders = list(pool.map(_build_in_cache, [spec_yaml] * 3))
+    assert len(set(folders)) == 1
+    folder = Path(folders[0])
+    assert (folder / "ground_truth.json").exists() and (folder / "raced.obj").exists()
+    assert [p.name for p in folder.parent.iterdir()] == [folder.name]

@@ -28,6 +28,7 @@ from __future__ import annotations
 import hashlib
 import json
 import shutil
+import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -553,10 +554,19 @@ def structure_files(spec: StructureSpec) -> StructureFiles:
                            ground_truth=folder / "ground_truth.json")
     if files.ground_truth.exists():
         return files
-    # Build beside the final folder and move it in whole, so an interrupted build is never reused.
-    staging = folder.with_name(folder.name + ".partial")
-    shutil.rmtree(staging, ignore_errors=True)
-    build_structure(spec, staging)
-    shutil.rmtree(folder, ignore_errors=True)
-    staging.rename(folder)
+    # Build beside the final folder and move it in whole, so an interrupted build is never
+    # reused; each build has its own staging folder, because sweep workers on one machine build
+    # the same new structure at the same time, and the first to finish wins.
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    staging = Path(tempfile.mkdtemp(prefix=f"{folder.name}.", suffix=".partial",
+                                    dir=folder.parent))
+    try:
+        build_structure(spec, staging)
+        try:
+            staging.rename(folder)
+        except OSError:
+            if not files.ground_truth.exists():
+                raise
+    finally:
+        shutil.rmtree(staging, ignore_errors=True)
     return files
