@@ -3,12 +3,13 @@
 
     .venv/bin/python bench/bench_width_sweep.py [--widths-mm 0.2 0.5 1 2 3 5 8]
         [--seeds 0 1 2] [--specs runs/width_specs] [--out runs/bench_width] [--workers 2]
-        [--tactile-weights PATH]
+        [--tactile-weights PATH] [--passive-widths-mm W ...]
 
 Writes one spec per width (``width_<w>mm.yaml``: a 100 mm crack of constant width with two
 bends, on a 150 × 100 × 12 mm part, no painted fakes; depth twice the width, at least 6 mm,
 cut through from 6 mm), runs ``drake-crack bench --structures SPECS`` on them (resumable:
-finished runs are kept; the passive scan at the first seed of every width) and prints per width
+finished runs are kept; the passive scan at the first seed of every width, or of
+``--passive-widths-mm``) and prints per width
 the medians over the seeds: vision IoU, the active method's coverage, mean and max distance,
 width error and touches; the passive baseline's mean, max and coverage; with the issue's targets
 (coverage ≥ 0.95, active mean ≤ 0.15 mm from 0.3 to 8 mm; width error ≤ 0.05 mm or 5 %,
@@ -98,13 +99,17 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--widths-mm", type=float, nargs="+", default=[0.2, 0.5, 1, 2, 3, 5, 8])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
+    parser.add_argument("--passive-widths-mm", type=float, nargs="*", default=None,
+                        help="the widths that also get the passive scan, at the first seed "
+                             "(default: every width; a scan takes minutes)")
     parser.add_argument("--specs", default="runs/width_specs")
     parser.add_argument("--out", default="runs/bench_width")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--tactile-weights", default=str(DEFAULT_TACTILE_WEIGHTS))
     args = parser.parse_args()
     paths = write_specs(args.widths_mm, Path(args.specs))
-    names = tuple(spec_name(w) for w in args.widths_mm)
+    passive = args.widths_mm if args.passive_widths_mm is None else args.passive_widths_mm
+    names = tuple(spec_name(w) for w in passive)
     result = run_bench(tuple(str(p) for p in paths.values()), tuple(args.seeds), names,
                        args.out, workers=args.workers, tactile_weights=args.tactile_weights)
     for failure in result["failed"]:
