@@ -77,7 +77,8 @@ def sweep_rows(result: dict, widths_mm) -> list[str]:
         active = [m["reconstruction"]["active_tactile"] for m in ms]
         passive = [m["reconstruction"]["passive_tactile"] for m in ms
                    if "passive_tactile" in m["reconstruction"]]
-        width_error = _median([(m.get("cracks") or {}).get("width_error_mm", {}).get("mean")
+        # No tactile width samples (nothing confirmed) leave the error out of the median.
+        width_error = _median([((m.get("cracks") or {}).get("width_error_mm") or {}).get("mean")
                                for m in ms])
         coverage = _median([a["coverage"] for a in active])
         mean_mm = _median([a["mean_mm"] for a in active])
