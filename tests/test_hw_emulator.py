@@ -191,8 +191,10 @@ def test_move_j_arrives_within_a_milliradian(ur):
     # Up and away from the plate all the way (it lies 4 mm under the start pose).
     q = Q0 + np.array([0.15, -0.15, 0.1, 0.05, -0.08, 0.2])
     assert c.moveJ(q.tolist(), 1.0, 2.0)
+    # The receive stream's latest sample can be the cycle before the stop under load: wait for
+    # the next one rather than read a stale speed.
+    assert _wait(lambda: np.max(np.abs(r.getActualQd())) == 0.0, 1.0)
     assert np.max(np.abs(np.array(r.getActualQ()) - q)) < 1e-3
-    assert np.max(np.abs(r.getActualQd())) == 0.0
     assert c.moveJ(Q0.tolist(), 1.0, 2.0)
 
 
