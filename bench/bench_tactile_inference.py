@@ -6,8 +6,10 @@
 
 Times ``TactileSegmentation.segment`` — the whole per-frame path: the difference against the
 no-contact reference for a model that reads one, the resize, the network, the threshold — on a
-synthesised frame of a 1 mm gap. Prints JSON with the median and quartiles after one warm-up
-call, the precision, the input the model reads and the torch thread count.
+synthesised frame of a 1 mm gap, with the frozen network the pipeline runs
+(``vision.model.InferenceNetwork``) and, alternating with it so both see the same machine, the
+eager module it was frozen from. Prints JSON with the medians and quartiles after two warm-up
+calls each, their ratio, the precision, the input the model reads and the torch thread count.
 """
 
 import argparse
@@ -38,18 +40,25 @@ def main() -> None:
     renderer = TactileRenderer()
     frame = renderer.render(height_map_m, np.random.default_rng(0))
     reference = renderer.render(np.zeros(shape, np.float32), np.random.default_rng(1))
-    segmentation.segment(frame, reference)
-    times = []
-    for _ in range(args.repeats):
-        start = time.perf_counter()
-        segmentation.segment(frame, reference)
-        times.append(time.perf_counter() - start)
-    q1, median, q3 = np.percentile(times, [25, 50, 75])
+    eager = TactileSegmentation(args.weights, precision=args.precision)
+    eager.network = eager.network.module
+    times: dict[str, list[float]] = {"frozen": [], "eager": []}
+    for i in range(args.repeats + 2):
+        for name, which in (("frozen", segmentation), ("eager", eager)):
+            start = time.perf_counter()
+            which.segment(frame, reference)
+            if i >= 2:
+                times[name].append(time.perf_counter() - start)
+    q1, median, q3 = np.percentile(times["frozen"], [25, 50, 75])
+    eq1, emedian, eq3 = np.percentile(times["eager"], [25, 50, 75])
     print(json.dumps({"benchmark": "tactile inference 640x480", "weights": args.weights,
                       "input": segmentation.input, "input_scale": segmentation.input_scale,
                       "precision": "bfloat16" if segmentation.autocast else "float32",
                       "repeats": args.repeats, "median_ms": round(1e3 * median, 1),
                       "q1_ms": round(1e3 * q1, 1), "q3_ms": round(1e3 * q3, 1),
+                      "eager_median_ms": round(1e3 * emedian, 1),
+                      "eager_q1_ms": round(1e3 * eq1, 1), "eager_q3_ms": round(1e3 * eq3, 1),
+                      "frozen_over_eager": round(median / emedian, 3),
                       "threads": torch.get_num_threads(),
                       "machine": platform.processor() or platform.machine()}))
 

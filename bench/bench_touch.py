@@ -26,7 +26,7 @@ from drake_crack.scenario import scenario_with
 from drake_crack.station.capture import capture_rgbd
 from drake_crack.station.station import MakeStation
 from drake_crack.structures.spec import resolve_spec
-from drake_crack.vision.model import load_weights, predict_probability, resolve_precision
+from drake_crack.vision.model import load_network, predict_probability, resolve_precision
 from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 
 
@@ -55,7 +55,7 @@ def main() -> None:
     args = parser.parse_args()
     scenario = scenario_with(structure=args.structure)
     capture = capture_rgbd(scenario)
-    model, config, _ = load_weights(DEFAULT_VISION_WEIGHTS, "vision")
+    model, config, _ = load_network(DEFAULT_VISION_WEIGHTS, "vision")
     mask = predict_probability(model, capture.rgb, resolve_precision("auto"),
                                config.input_scale) > 0.5
     info = capture.info

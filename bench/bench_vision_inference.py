@@ -16,7 +16,7 @@ import time
 import numpy as np
 import torch
 
-from drake_crack.vision.model import load_weights, predict_probability, resolve_precision
+from drake_crack.vision.model import load_network, predict_probability, resolve_precision
 from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 
 
@@ -26,7 +26,7 @@ def main() -> None:
     parser.add_argument("--repeats", type=int, default=10)
     parser.add_argument("--precision", default="auto")
     args = parser.parse_args()
-    model, config, _ = load_weights(args.weights, "vision")
+    model, config, _ = load_network(args.weights, "vision")
     autocast = resolve_precision(args.precision)
     rgb = np.random.default_rng(0).integers(0, 256, (720, 1280, 3), dtype=np.uint8)
     predict_probability(model, rgb, autocast)

@@ -12,8 +12,8 @@ from conftest import labelled_folder
 from drake_crack.vision import metrics
 from drake_crack.vision.data import CropConfig, CropSampler, load_folder, split_by_stem
 from drake_crack.vision.errors import DatasetError, WeightsError
-from drake_crack.vision.model import (SegmentationModelConfig, build_model, load_weights,
-                                      predict_probability, save_weights)
+from drake_crack.vision.model import (InferenceNetwork, SegmentationModelConfig, build_model,
+                                      load_weights, predict_probability, save_weights)
 from drake_crack.vision.segmenter import VisualCrackSegmenter
 
 SMALL = SegmentationModelConfig(encoder="resnet18", output_stride=16, decoder_channels=32)
@@ -55,6 +55,21 @@ def test_weights_round_trip_through_fp16_safetensors(tmp_path, small_model):
     assert p0.shape == (64, 96)
     assert np.abs(p0 - p1).max() < 0.02          # fp16 storage
     assert path.stat().st_size < 30e6
+
+
+def test_the_frozen_network_gives_the_module_s_probabilities():
+    torch.manual_seed(1)
+    module = build_model(SMALL).eval()
+    network = InferenceNetwork(module)
+    rng = np.random.default_rng(0)
+    for shape in ((240, 320, 3), (70, 96, 3)):     # a new shape is traced anew
+        rgb = rng.integers(0, 255, shape, dtype=np.uint8)
+        frozen = predict_probability(network, rgb)
+        assert frozen.shape == shape[:2]
+        assert np.abs(frozen - predict_probability(module, rgb)).max() < 1e-4
+    rgb = rng.integers(0, 255, (64, 96, 3), dtype=np.uint8)
+    np.testing.assert_array_equal(predict_probability(network, rgb, torch.bfloat16),
+                                  predict_probability(module, rgb, torch.bfloat16))
 
 
 def test_bad_weights_files_are_clear_errors(tmp_path, small_model):

@@ -11,7 +11,7 @@ from drake_crack.planning.contacts import plan_contacts
 from drake_crack.planning.picture import write_plan_overlay
 from drake_crack.scenario import scenario_with
 from drake_crack.station.capture import capture_rgbd
-from drake_crack.vision.model import load_weights, predict_probability, resolve_precision
+from drake_crack.vision.model import load_network, predict_probability, resolve_precision
 from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 
 
@@ -21,7 +21,7 @@ def run_plan_preview(scenario_path: str | None, structure: str | None, out_dir: 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     capture = capture_rgbd(scenario)
-    model, config, _ = load_weights(weights, "vision")
+    model, config, _ = load_network(weights, "vision")
     mask = predict_probability(model, capture.rgb, resolve_precision("auto"),
                                config.input_scale) > config.threshold_for(rendered=True)
     info = capture.info

@@ -22,7 +22,8 @@ from drake_crack.motion.touch_log import TouchLog
 from drake_crack.paths import MODELS_DIR
 from drake_crack.station.gelsight_variation import difference_image
 from drake_crack.vision.errors import WeightsError
-from drake_crack.vision.model import load_weights, predict_probability, resolve_precision
+from drake_crack.vision.model import (InferenceNetwork, load_weights, predict_probability,
+                                      resolve_precision)
 
 DEFAULT_TACTILE_WEIGHTS = MODELS_DIR / "weights" / "tactile_default.safetensors"
 
@@ -58,7 +59,7 @@ class TactileSegmentation:
             self.input = config.input
         else:
             self.input = "rgb"
-        self.model, self.input_scale = model, input_scale
+        self.network, self.input_scale = InferenceNetwork(model), input_scale
         self.threshold = 0.5 if threshold is None else threshold
         self.autocast = resolve_precision(precision)
         self.weights = Path(weights_path)
@@ -72,7 +73,7 @@ class TactileSegmentation:
                                    "input difference) and was given a raw frame without the "
                                    "sensor's no-contact reference frame")
             image = difference_image(image, reference)
-        probability = predict_probability(self.model, image, self.autocast, self.input_scale)
+        probability = predict_probability(self.network, image, self.autocast, self.input_scale)
         return probability > self.threshold
 
 

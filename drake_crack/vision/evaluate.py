@@ -23,7 +23,7 @@ from drake_crack.station.capture import capture_rgbd
 from drake_crack.structures.spec import DEFAULT_NAMES, resolve_spec
 from drake_crack.vision import metrics
 from drake_crack.vision.labels import camera_labels
-from drake_crack.vision.model import load_weights, predict_probability, resolve_precision
+from drake_crack.vision.model import load_network, predict_probability, resolve_precision
 from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 
 # Camera position and look-at offsets (m) of the three test views from the scenario's camera.
@@ -74,7 +74,7 @@ def _group_scores(items: list[dict]) -> dict:
 def evaluate_vision(weights: str | Path = DEFAULT_VISION_WEIGHTS, scenario_path: str | None = None,
                     out_dir: str | Path | None = "runs/eval_vision",
                     structures: tuple[str, ...] = DEFAULT_NAMES, precision: str = "auto") -> dict:
-    model, config, _ = load_weights(weights, "vision")
+    model, config, _ = load_network(weights, "vision")
     autocast = resolve_precision(precision)
     base = load_scenario(scenario_path)
     out = Path(out_dir) if out_dir is not None else None

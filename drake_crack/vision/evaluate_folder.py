@@ -23,7 +23,7 @@ from drake_crack.errors import writable_folder
 from drake_crack.vision import metrics
 from drake_crack.vision.data import find_pairs, load_sample
 from drake_crack.vision.errors import DatasetError
-from drake_crack.vision.model import load_weights, predict_probability, resolve_precision
+from drake_crack.vision.model import load_network, predict_probability, resolve_precision
 
 
 def read_stems(path: str | Path) -> set[str]:
@@ -64,7 +64,7 @@ def evaluate_folder(weights: str | Path, images_dir: str | Path, masks_dir: str 
     ``eval_<kind>_folder.json`` and one overlay per image there."""
     if not tolerance_px >= 0.0:
         raise DatasetError(f"--tolerance-px: must be >= 0, got {tolerance_px}")
-    model, config, _ = load_weights(weights, kind)
+    model, config, _ = load_network(weights, kind)
     autocast = resolve_precision(precision)
     pairs = find_pairs(Path(images_dir), Path(masks_dir), stems)
     out = writable_folder(out_dir) if out_dir is not None else None

@@ -12,6 +12,8 @@ file alone rebuilds its model.
 """
 
 import json
+import threading
+import warnings
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Optional
@@ -27,7 +29,9 @@ from drake_crack.vision.errors import WeightsError
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
-# The encoder downsamples by 32 before dilation takes over: inputs are padded to a multiple of it.
+# The encoder needs a multiple of its output stride (16 or 8); padding by reflection to 32 gives
+# the border rows real-looking context, which scored better than the stride alone: the fast
+# tactile model's held-out IoU 0.922 against 0.918 at 320×240 (issue 22).
 INPUT_MULTIPLE_PX = 32
 
 
@@ -147,6 +151,44 @@ def resolve_precision(precision: str) -> torch.dtype | None:
     raise ValueError(f"precision: must be auto, float32 or bfloat16, got {precision!r}")
 
 
+class InferenceNetwork:
+    """A loaded model for inference only: per input shape, traced and frozen for the CPU
+    (TorchScript: batch norms folded into the convolutions, oneDNN-prepacked weights, channels
+    last), which takes about half the eager time on one core (BENCHMARKS.md, issue 22); outputs
+    equal the module's to float32 rounding. The module's weights must not change afterwards, so
+    training validates with the module itself. Under autocast (bf16 on AMX CPUs) the module runs
+    eagerly: a trace would fix its dtypes.
+
+    Simplified: TorchScript is deprecated in torch 2.14 (its FutureWarnings are silenced here)
+    and is the one freezing path that needs no compiler at run time."""
+
+    def __init__(self, module: torch.nn.Module):
+        self.module = module.eval().to(memory_format=torch.channels_last)
+        self._frozen: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
+        self._lock = threading.Lock()
+
+    def __call__(self, x: torch.Tensor) -> torch.Tensor:
+        if torch.is_autocast_enabled("cpu"):
+            return self.module(x)
+        shape = tuple(x.shape)
+        with self._lock:
+            if shape not in self._frozen:
+                with warnings.catch_warnings():
+                    warnings.filterwarnings("ignore", category=FutureWarning,
+                                            message=r"`torch\.jit\.")
+                    self._frozen[shape] = torch.jit.optimize_for_inference(
+                        torch.jit.freeze(torch.jit.trace(self.module, x)))
+            frozen = self._frozen[shape]
+        return frozen(x)
+
+
+def load_network(path: str | Path, kind: str) -> tuple[InferenceNetwork,
+                                                        SegmentationModelConfig, dict]:
+    """``load_weights`` for inference: the model as an ``InferenceNetwork``."""
+    model, config, extra = load_weights(path, kind)
+    return InferenceNetwork(model), config, extra
+
+
 def to_input(rgb: np.ndarray) -> torch.Tensor:
     """(H, W, 3) uint8 RGB → normalised (1, 3, H, W) float tensor."""
     x = torch.from_numpy(np.ascontiguousarray(rgb[..., :3])).float().div_(255.0)
@@ -155,7 +197,7 @@ def to_input(rgb: np.ndarray) -> torch.Tensor:
     return ((x - mean) / std).permute(2, 0, 1).unsqueeze(0)
 
 
-def predict_probability(model: torch.nn.Module, rgb: np.ndarray,
+def predict_probability(model: "torch.nn.Module | InferenceNetwork", rgb: np.ndarray,
                         autocast_dtype: torch.dtype | None = None,
                         input_scale: float = 1.0) -> np.ndarray:
     """Crack probability (H, W) float32 for one RGB image of any size (padded internally; run at
@@ -173,7 +215,6 @@ def predict_probability(model: torch.nn.Module, rgb: np.ndarray,
     if pad_h or pad_w:
         x = torch.nn.functional.pad(x, (0, pad_w, 0, pad_h), mode="reflect")
     x = x.contiguous(memory_format=torch.channels_last)
-    model = model.to(memory_format=torch.channels_last)
     with torch.inference_mode(), torch.autocast("cpu", dtype=autocast_dtype or torch.bfloat16,
                                                 enabled=autocast_dtype is not None):
         logits = model(x)[:, :, :h, :w].float()

@@ -18,7 +18,8 @@ from pydrake.systems.framework import LeafSystem
 from pydrake.systems.sensors import ImageRgba8U
 
 from drake_crack.paths import MODELS_DIR
-from drake_crack.vision.model import load_weights, predict_probability, resolve_precision
+from drake_crack.vision.model import (InferenceNetwork, load_weights, predict_probability,
+                                      resolve_precision)
 
 DEFAULT_VISION_WEIGHTS = MODELS_DIR / "weights" / "vision_default.safetensors"
 
@@ -49,7 +50,7 @@ class VisualCrackSegmenter(LeafSystem):
             model, config, _ = load_weights(weights_path, "vision")
             input_scale = config.input_scale
             threshold = config.threshold_for(rendered) if threshold is None else threshold
-        self._model = model
+        self._network = InferenceNetwork(model)
         self._input_scale = input_scale
         self._threshold = 0.5 if threshold is None else threshold
         self._autocast = resolve_precision(precision)
@@ -82,7 +83,7 @@ class VisualCrackSegmenter(LeafSystem):
 
     def segment(self, rgb: np.ndarray, time_s: float = 0.0) -> VisualSegmentation:
         """The network on one (H, W, 3|4) uint8 image (also usable without a Diagram)."""
-        probability = predict_probability(self._model, rgb[..., :3], self._autocast,
+        probability = predict_probability(self._network, rgb[..., :3], self._autocast,
                                           self._input_scale)
         return VisualSegmentation(probability, probability > self._threshold, time_s)
 
