@@ -9,6 +9,7 @@ import numpy as np
 import shapely
 from pydrake.common.eigen_geometry import AngleAxis
 from pydrake.math import RigidTransform
+from skimage.draw import line as draw_line
 from skimage.draw import polygon as draw_polygon
 
 from drake_crack.scenario import PoseErrorConfig
@@ -50,6 +51,25 @@ def polygon_mask(polygons_S: list[dict], X_CS: RigidTransform, K: np.ndarray,
                 canvas |= inside
             else:
                 canvas &= ~inside
+    return canvas
+
+
+def polyline_mask(lines_S: list, X_CS: RigidTransform, K: np.ndarray,
+                  shape: tuple[int, int]) -> np.ndarray:
+    """Boolean mask of the pixels polylines on the structure's top face (z_S = 0; (N, 2) or
+    (N, 3) points, m) pass through in a pinhole image: each segment between its ends' nearest
+    pixel centres, 8-connected. The label of a crack narrower than a pixel, whose outline covers
+    few pixel centres (``polygon_mask``) or none: an annotator draws it as a connected line."""
+    canvas = np.zeros(shape, bool)
+    h, w = shape
+    for line in lines_S:
+        line = np.asarray(line, float)[:, :2]
+        p_C = X_CS.multiply(np.column_stack([line, np.zeros(len(line))]).T).T
+        cols, rows = np.round(project_points(p_C, K)).astype(int).T
+        for r0, c0, r1, c1 in zip(rows[:-1], cols[:-1], rows[1:], cols[1:]):
+            rr, cc = draw_line(r0, c0, r1, c1)
+            inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
+            canvas[rr[inside], cc[inside]] = True
     return canvas
 
 

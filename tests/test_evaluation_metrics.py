@@ -1,3 +1,4 @@
+import cv2
 import numpy as np
 import pytest
 from pydrake.math import RigidTransform
@@ -175,3 +176,51 @@ def test_every_method_is_scored_on_its_regions_outline_by_one_rule():
     all_pixels = results["vision"].all_pixels_W
     spread = score(MethodResult("vision_all_pixels", all_pixels, all_pixels), gt, X_WS)
     assert spread["mean_mm"] == pytest.approx(1e3 * half_w / 2, rel=0.15)
+
+
+def test_polyline_mask_draws_connected_pixels_along_the_line():
+    from drake_crack.geometry import polyline_mask
+
+    K = np.array([[1000.0, 0.0, 320.0], [0.0, 1000.0, 240.0], [0.0, 0.0, 1.0]])
+    X_CS = RigidTransform([0.0, 0.0, 0.5])          # the top face 0.5 m ahead, 0.5 mm a pixel
+    line_S = [[-0.02, -0.01], [0.0, 0.0], [0.03, 0.002]]
+    mask = polyline_mask([line_S], X_CS, K, (480, 640))
+    count, _ = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    assert count - 1 == 1
+    rows, cols = np.nonzero(mask)
+    assert (cols.min(), cols.max(), rows.min(), rows.max()) == (280, 380, 220, 244)
+    assert mask.sum() == (40 + 1) + 60                # one pixel per column, the joint once
+    assert not polyline_mask([[[2.0, 0.0], [3.0, 0.0]]], X_CS, K, (480, 640)).any()
+
+
+def test_a_hairline_narrower_than_a_camera_pixel_is_labelled_as_a_connected_line(tmp_path):
+    """A 0.1 mm crack (a quarter of the camera's pixel on the part): its outline covers few pixel
+    centres, so its label is its centreline's pixels as well — one connected line end to end."""
+    import yaml
+
+    from drake_crack.geometry import polygon_mask, project_points
+    from drake_crack.scenario import scenario_with
+    from drake_crack.station.info import station_info
+    from drake_crack.vision.labels import camera_labels
+    from small_structure import SMALL
+
+    spec = dict(SMALL, name="hairline", fakes=[],
+                cracks=[{"points": [[-0.025, -0.008], [0.02, 0.006]], "width": 0.0001,
+                         "depth": 0.002}])
+    path = tmp_path / "hairline.yaml"
+    path.write_text(yaml.safe_dump(spec))
+    scenario = scenario_with(structure=str(path))
+    info = station_info(scenario)
+    shape = (scenario.camera.height, scenario.camera.width)
+    labels = camera_labels(info, shape)
+    count, _ = cv2.connectedComponents(labels.real.astype(np.uint8), connectivity=8)
+    assert count - 1 == 1
+    X_CS = info.X_WC_true.inverse() @ info.X_WS
+    ends = np.column_stack([spec["cracks"][0]["points"], np.zeros(2)])
+    uv = project_points(X_CS.multiply(ends.T).T, info.camera_K)
+    rows, cols = np.nonzero(labels.real)
+    assert cols.max() - cols.min() >= abs(uv[1, 0] - uv[0, 0]) - 2
+    gt = info.structure.load_ground_truth()
+    outline_only = polygon_mask([p for r in gt["real_cracks"] for p in r["outline_m"]], X_CS,
+                                info.camera_K, shape)
+    assert outline_only.sum() < 0.5 * labels.real.sum()

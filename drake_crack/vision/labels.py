@@ -1,5 +1,7 @@
 """Ground-truth masks in the RGB-D camera's image, rasterised from the structure's ground truth
-with the camera's *true* pose (labels are truth; the pipeline only ever gets the believed pose)."""
+with the camera's *true* pose (labels are truth; the pipeline only ever gets the believed pose).
+A mark is labelled where its outline covers a pixel centre and along its centreline's pixels, so
+a hairline narrower than a pixel is a connected line (issue 25), not dots."""
 
 from __future__ import annotations
 
@@ -7,7 +9,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from drake_crack.geometry import polygon_mask
+from drake_crack.geometry import polygon_mask, polyline_mask
 from drake_crack.station.info import StationInfo
 
 
@@ -35,7 +37,8 @@ def camera_labels(info: StationInfo, shape: tuple[int, int]) -> CameraLabels:
 
     def mask(records) -> np.ndarray:
         polygons = [p for r in records for p in r["outline_m"]]
-        return polygon_mask(polygons, X_CS, info.camera_K, shape)
+        return (polygon_mask(polygons, X_CS, info.camera_K, shape)
+                | polyline_mask([r["centreline_m"] for r in records], X_CS, info.camera_K, shape))
 
     return CameraLabels(real=mask(gt["real_cracks"]), fake=mask(gt["fakes"]),
                         part=polygon_mask(part, X_CS, info.camera_K, shape))
