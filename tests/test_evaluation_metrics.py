@@ -194,8 +194,9 @@ def test_polyline_mask_draws_connected_pixels_along_the_line():
 
 
 def test_a_hairline_narrower_than_a_camera_pixel_is_labelled_as_a_connected_line(tmp_path):
-    """A 0.1 mm crack (a quarter of the camera's pixel on the part): its outline covers few pixel
-    centres, so its label is its centreline's pixels as well — one connected line end to end."""
+    """A 0.1 mm crack (under a third of the camera's 0.35 mm pixel on the part): its outline
+    covers few pixel centres, so its label is its centreline's pixels as well — one connected
+    line end to end."""
     import yaml
 
     from drake_crack.geometry import polygon_mask, project_points

@@ -12,6 +12,7 @@ import torch
 
 from conftest import labelled_folder
 from drake_crack.vision import metrics
+from drake_crack.vision.errors import DatasetError
 from drake_crack.vision.model import SegmentationModelConfig, build_model, save_weights
 
 SMALL = SegmentationModelConfig(encoder="resnet18", output_stride=16, decoder_channels=32)
@@ -220,3 +221,6 @@ def test_eval_tactile_renders_its_missing_held_out_set(tmp_path, capsys):
     assert result["test_images"] == 2
     assert not (tmp_path / "tactile" / "train").exists()
     assert 0.0 <= result["iou"] <= 1.0
+    with pytest.raises(DatasetError, match=r"--data .*tactile/test: holds images/.*e\.g\. "):
+        evaluate_tactile(data_dir=tmp_path / "tactile" / "test", out_dir=None, dataset=small)
+    assert not (tmp_path / "tactile" / "test" / "test").exists()

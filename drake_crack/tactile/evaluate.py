@@ -1,7 +1,8 @@
 """``drake-crack eval tactile``: the tactile segmenter on the held-out structures of the tactile
 data set (``test/``, split by structure): IoU of the crack class and true-positive rate (the share
 of crack pixels found), pooled over the images — the paper's Table I. A missing ``test/`` is
-rendered first (it is deterministic)."""
+rendered first (it is deterministic); a split folder given for the data set's root is refused,
+so neither a training split is scored as held out nor a new set rendered inside it."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from drake_crack.tactile.dataset import TactileDatasetParams, make_tactile_datas
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
 from drake_crack.vision import metrics
 from drake_crack.vision.data import find_pairs, read_reference
+from drake_crack.vision.errors import DatasetError
 from drake_crack.vision.evaluate import overlay
 
 
@@ -31,6 +33,10 @@ def evaluate_tactile(weights: str | Path = DEFAULT_TACTILE_WEIGHTS,
                      overlays: int = 12,
                      dataset: TactileDatasetParams = TactileDatasetParams()) -> dict:
     """Table I of ``weights`` on ``data_dir``/test (rendered with ``dataset`` when missing)."""
+    if (Path(data_dir) / "images").is_dir():
+        raise DatasetError(f"--data {data_dir}: holds images/, so it is one split of a data set; "
+                           f"give the data set's folder (the one with test/), "
+                           f"e.g. {Path(data_dir).parent}")
     segmentation = TactileSegmentation(weights)
     test = Path(data_dir) / "test"
     if not (test / "images").is_dir():
