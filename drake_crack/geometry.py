@@ -58,19 +58,41 @@ def polyline_mask(lines_S: list, X_CS: RigidTransform, K: np.ndarray,
                   shape: tuple[int, int]) -> np.ndarray:
     """Boolean mask of the pixels polylines on the structure's top face (z_S = 0; (N, 2) or
     (N, 3) points, m) pass through in a pinhole image: each segment between its ends' nearest
-    pixel centres, 8-connected. The label of a crack narrower than a pixel, whose outline covers
-    few pixel centres (``polygon_mask``) or none: an annotator draws it as a connected line."""
-    canvas = np.zeros(shape, bool)
+    pixel centres, 8-connected (a one-point line: its pixel). The label of a crack narrower than
+    a pixel, whose outline covers few pixel centres (``polygon_mask``) or none: an annotator
+    draws it as a connected line. Segments are cut to the image first, and those with an end at
+    or behind the camera's plane are left out."""
     h, w = shape
+    canvas = np.zeros(shape, bool)
     for line in lines_S:
-        line = np.asarray(line, float)[:, :2]
+        line = np.asarray(line, float)
+        line = line.reshape(-1, line.shape[-1])[:, :2]
         p_C = X_CS.multiply(np.column_stack([line, np.zeros(len(line))]).T).T
-        cols, rows = np.round(project_points(p_C, K)).astype(int).T
-        for r0, c0, r1, c1 in zip(rows[:-1], cols[:-1], rows[1:], cols[1:]):
-            rr, cc = draw_line(r0, c0, r1, c1)
-            inside = (rr >= 0) & (rr < h) & (cc >= 0) & (cc < w)
-            canvas[rr[inside], cc[inside]] = True
+        ahead = p_C[:, 2] > 0.0
+        uv = np.full((len(line), 2), np.nan)
+        uv[ahead] = project_points(p_C[ahead], K)
+        for piece in _pieces_in_image(uv, w, h):
+            cols, rows = np.clip(np.round(piece), 0, [w - 1, h - 1]).astype(int).T
+            canvas[rows, cols] = True
+            for r0, c0, r1, c1 in zip(rows[:-1], cols[:-1], rows[1:], cols[1:]):
+                canvas[draw_line(r0, c0, r1, c1)] = True
     return canvas
+
+
+def _pieces_in_image(uv: np.ndarray, w: int, h: int) -> list[np.ndarray]:
+    """A polyline's points (u, v; NaN where not ahead of the camera) cut to the image's pixel
+    area: per segment with both ends known, its part inside; a one-point line, itself if inside."""
+    low, high = (-0.5, -0.5), (w - 0.5, h - 0.5)
+    if len(uv) == 1:
+        inside = np.isfinite(uv).all() and (uv >= low).all() and (uv < high).all()
+        return [uv] if inside else []
+    pieces = []
+    for a, b in zip(uv[:-1], uv[1:]):
+        if np.isfinite(a).all() and np.isfinite(b).all():
+            cut = shapely.clip_by_rect(shapely.LineString([a, b]), *low, *high)
+            if not cut.is_empty:
+                pieces.append(np.asarray(cut.coords))
+    return pieces
 
 
 def _ring_mask(uv: np.ndarray, shape: tuple[int, int]) -> np.ndarray:

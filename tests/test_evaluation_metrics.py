@@ -191,6 +191,12 @@ def test_polyline_mask_draws_connected_pixels_along_the_line():
     assert (cols.min(), cols.max(), rows.min(), rows.max()) == (280, 380, 220, 244)
     assert mask.sum() == (40 + 1) + 60                # one pixel per column, the joint once
     assert not polyline_mask([[[2.0, 0.0], [3.0, 0.0]]], X_CS, K, (480, 640)).any()
+    out_of_view = polyline_mask([[[0.0, 0.0], [1.0, 0.0]]], X_CS, K, (480, 640))
+    assert np.array_equal(np.argwhere(out_of_view), [[240, c] for c in range(320, 640)])
+    point = polyline_mask([[[0.0, 0.0]]], X_CS, K, (480, 640))
+    assert np.array_equal(np.argwhere(point), [[240, 320]])
+    behind = RigidTransform([0.0, 0.0, -0.1])
+    assert not polyline_mask([line_S, [[0.0, 0.0]]], behind, K, (480, 640)).any()
 
 
 def test_a_hairline_narrower_than_a_camera_pixel_is_labelled_as_a_connected_line(tmp_path):

@@ -67,9 +67,15 @@ def test_the_frozen_network_gives_the_module_s_probabilities():
         frozen = predict_probability(network, rgb)
         assert frozen.shape == shape[:2]
         assert np.abs(frozen - predict_probability(module, rgb)).max() < 1e-4
+    assert network.traced_shapes == ((1, 3, 256, 320), (1, 3, 96, 96))   # padded to 32
     rgb = rng.integers(0, 255, (64, 96, 3), dtype=np.uint8)
     np.testing.assert_array_equal(predict_probability(network, rgb, torch.bfloat16),
                                   predict_probability(module, rgb, torch.bfloat16))
+    assert (1, 3, 64, 96) not in network.traced_shapes      # autocast runs the module itself
+    for rows in range(32, 32 * (InferenceNetwork.MAX_SHAPES + 2), 32):
+        predict_probability(network, rng.integers(0, 255, (rows, 64, 3), dtype=np.uint8))
+    assert len(network.traced_shapes) == InferenceNetwork.MAX_SHAPES
+    assert network.traced_shapes[-1] == (1, 3, 32 * (InferenceNetwork.MAX_SHAPES + 1), 64)
 
 
 def test_bad_weights_files_are_clear_errors(tmp_path, small_model):

@@ -14,8 +14,8 @@ import cv2
 import numpy as np
 
 from drake_crack.evaluation.metrics import to_structure_frame
-from drake_crack.geometry import polygon_mask
 from drake_crack.station.info import StationInfo
+from drake_crack.vision.labels import camera_labels
 
 METHOD_COLORS_BGR = {"vision": (80, 80, 255), "aligned_vision": (0, 0, 220),
                      "passive_tactile": (0, 200, 255), "active_tactile": (0, 180, 0)}
@@ -55,15 +55,13 @@ def crop_camera_pictures(pictures: dict[str, np.ndarray], shape: tuple[int, int]
 
 
 def ground_truth_overlay(rgb: np.ndarray, info: StationInfo) -> np.ndarray:
-    """BGR camera image with the ground-truth outlines drawn over it."""
-    gt = info.structure.load_ground_truth()
+    """BGR camera image with the outlines of the ground-truth labels (``camera_labels``: a
+    hairline as its centreline) drawn over it."""
     image = cv2.cvtColor(rgb[..., :3], cv2.COLOR_RGB2BGR)
-    X_CS = info.X_WC_true.inverse() @ info.X_WS
-    shape = image.shape[:2]
-    for records, color in ((gt["real_cracks"], (0, 220, 0)), (gt["fakes"], (0, 0, 255))):
-        polygons = [p for r in records for p in r["outline_m"]]
-        mask = polygon_mask(polygons, X_CS, info.camera_K, shape).astype(np.uint8)
-        contours, _ = cv2.findContours(mask, cv2.RETR_LIST, cv2.CHAIN_APPROX_NONE)
+    labels = camera_labels(info, image.shape[:2])
+    for mask, color in ((labels.real, (0, 220, 0)), (labels.fake, (0, 0, 255))):
+        contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_LIST,
+                                       cv2.CHAIN_APPROX_NONE)
         cv2.drawContours(image, contours, -1, color, 1)
     return image
 

@@ -14,6 +14,7 @@ file alone rebuilds its model.
 import json
 import threading
 import warnings
+from collections import OrderedDict
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Optional
@@ -151,33 +152,48 @@ def resolve_precision(precision: str) -> torch.dtype | None:
     raise ValueError(f"precision: must be auto, float32 or bfloat16, got {precision!r}")
 
 
+# Tracing changes the process's warning filters (``warnings.catch_warnings``), so two segmenters
+# (the vision one, the tactile one's worker thread) trace one at a time.
+_TRACE_LOCK = threading.Lock()
+
+
 class InferenceNetwork:
     """A loaded model for inference only: per input shape, traced and frozen for the CPU
     (TorchScript: batch norms folded into the convolutions, oneDNN-prepacked weights, channels
     last), which takes about half the eager time on one core (BENCHMARKS.md, issue 22); outputs
     equal the module's to float32 rounding. The module's weights must not change afterwards, so
-    training validates with the module itself. Under autocast (bf16 on AMX CPUs) the module runs
-    eagerly: a trace would fix its dtypes.
+    training validates with the module itself. Under autocast (bf16, which ``precision: auto``
+    picks on AMX CPUs) the module runs eagerly: a trace would fix its dtypes. Each shape's
+    frozen copy holds its own weights: the ``MAX_SHAPES`` most recent shapes are kept.
 
     Simplified: TorchScript is deprecated in torch 2.14 (its FutureWarnings are silenced here)
     and is the one freezing path that needs no compiler at run time."""
 
+    MAX_SHAPES = 4
+
     def __init__(self, module: torch.nn.Module):
         self.module = module.eval().to(memory_format=torch.channels_last)
-        self._frozen: dict[tuple[int, ...], torch.jit.ScriptModule] = {}
-        self._lock = threading.Lock()
+        self._frozen: OrderedDict[tuple[int, ...], torch.jit.ScriptModule] = OrderedDict()
+
+    @property
+    def traced_shapes(self) -> tuple[tuple[int, ...], ...]:
+        """The input shapes with a frozen network, least recently used first."""
+        return tuple(self._frozen)
 
     def __call__(self, x: torch.Tensor) -> torch.Tensor:
         if torch.is_autocast_enabled("cpu"):
             return self.module(x)
         shape = tuple(x.shape)
-        with self._lock:
+        with _TRACE_LOCK:
             if shape not in self._frozen:
                 with warnings.catch_warnings():
                     warnings.filterwarnings("ignore", category=FutureWarning,
                                             message=r"`torch\.jit\.")
-                    self._frozen[shape] = torch.jit.optimize_for_inference(
-                        torch.jit.freeze(torch.jit.trace(self.module, x)))
+                    self._frozen[shape] = torch.jit.optimize_for_inference(torch.jit.freeze(
+                        torch.jit.trace(self.module, x, check_trace=False)))
+                while len(self._frozen) > self.MAX_SHAPES:
+                    self._frozen.popitem(last=False)
+            self._frozen.move_to_end(shape)
             frozen = self._frozen[shape]
         return frozen(x)
 
@@ -215,6 +231,8 @@ def predict_probability(model: "torch.nn.Module | InferenceNetwork", rgb: np.nda
     if pad_h or pad_w:
         x = torch.nn.functional.pad(x, (0, pad_w, 0, pad_h), mode="reflect")
     x = x.contiguous(memory_format=torch.channels_last)
+    if isinstance(model, torch.nn.Module):
+        model = model.to(memory_format=torch.channels_last)
     with torch.inference_mode(), torch.autocast("cpu", dtype=autocast_dtype or torch.bfloat16,
                                                 enabled=autocast_dtype is not None):
         logits = model(x)[:, :, :h, :w].float()
