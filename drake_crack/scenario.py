@@ -513,8 +513,10 @@ class CracksConfig:
     within ``association_mm`` of the visual chain (from the visual mask where no touch reached;
     3 mm: the hand-eye error, ~2 mm at the part, plus half a wide crack).
     An arm the touches felt and no chain follows is a branch of its crack when it lies more than
-    ``branch_offset_mm`` (or half the crack's width) off every centreline, is ``min_branch_mm``
-    long and ``branch_touches`` touches felt it (``tactile.cracks.tactile_branches``).
+    ``branch_offset_mm`` (or half the crack's width) off every centreline and ``branch_touches``
+    touches each felt ``min_branch_mm`` of it (``tactile.cracks.tactile_branches``); a piece's
+    end within ``branch_offset_mm`` of another piece repeats it and is cut
+    (``tactile.cracks.drop_repeated_stretches``).
     A real crack is compared with the tolerable width of its ``exposure`` in
     ``tolerable_width_mm`` (defaults: ACI 224R-01 Table 4.1 — dry air or protective membrane
     0.41 mm; humidity, moist air, soil 0.30; de-icing chemicals 0.18; seawater and spray,

@@ -430,3 +430,59 @@ def test_no_branch_from_a_wide_cracks_skeleton_a_short_spur_or_the_crack_beside(
     (found,) = tactile_branches(points, widths, touch, pieces,
                                 CracksConfig(branch_touches=1, min_branch_mm=1.0))
     assert found[-1].s_mm == pytest.approx(1e3 * np.hypot(0.0015, 0.0015), abs=0.3)
+
+
+def test_an_arm_two_views_see_apart_over_different_stretches_is_a_branch():
+    """A 6 mm arm 2 mm beside its crack's centreline, under two views: one sees it apart over
+    its first 4 mm, the next (the view over the fork, where the masks merge the arms) over its
+    last 3 mm. Each felt over 2 mm of it (``min_branch_mm``), so it is a branch, though neither
+    felt three quarters of it; an arm one view felt over 4 mm and the other over 1 mm is not."""
+    from drake_crack.tactile.cracks import tactile_branches
+
+    arm, arm_w = _line_points([0.01, 0.002], [0.016, 0.002], 0.001)
+    x = arm[:, 0]
+    pieces = [_piece([0.0, 0.0], [0.03, 0.0], 1.0)]
+
+    def seen(first_mm: float, last_mm: float):
+        a = (x <= 0.01 + first_mm / 1e3)
+        b = (x >= 0.016 - last_mm / 1e3)
+        points = np.vstack([arm[a], arm[b] + [3e-5, 0.0, 0.0]])
+        return (points, np.concatenate([arm_w[a], arm_w[b]]),
+                np.r_[np.zeros(a.sum(), int), np.ones(b.sum(), int)])
+
+    (branch,) = tactile_branches(*seen(4.0, 3.0), pieces, CracksConfig())
+    assert branch[-1].s_mm >= 5.5
+    assert all(w.width_mm == pytest.approx(1.0) for w in branch)
+    assert tactile_branches(*seen(4.0, 1.0), pieces, CracksConfig()) == []
+
+
+def test_a_stretch_two_pieces_follow_is_reported_once():
+    """A 30 mm crack along x and, reported as a second crack, an edge that runs 6 mm along it
+    (0.2 mm aside: a junction's short edge) before turning away up y for 10 mm: the second is cut
+    back to where it leaves the first, keeping the sample where it meets it. An edge lying on
+    the first from end to end is dropped when its crack has another piece; a crack crossing the
+    first keeps its samples on both sides, and its crossing."""
+    from drake_crack.tactile.cracks import Crack, WidthSample, drop_repeated_stretches
+
+    def samples(points):
+        s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+        return [WidthSample(1e3 * a, p, 1.0, TACTILE) for a, p in zip(s, points)]
+
+    def line(a, b, n):
+        return np.linspace(np.r_[a, 0.0], np.r_[b, 0.0], n)
+
+    main = Crack(0, REAL, [0], profiles={0: samples(line([0.0, 0.0], [0.03, 0.0], 31))})
+    along = np.vstack([line([0.010, 0.0002], [0.016, 0.0002], 7),
+                       line([0.016, 0.001], [0.016, 0.010], 10)])
+    turning = Crack(1, REAL, [1, 2], profiles={1: samples(along),
+                                               2: samples(line([0.012, 0.0001],
+                                                               [0.018, 0.0001], 7))})
+    crossing = Crack(2, REAL, [3], profiles={3: samples(line([0.025, -0.005],
+                                                             [0.025, 0.005], 11))})
+    drop_repeated_stretches([main, turning, crossing], 0.0005)
+    assert len(main.profiles[0]) == 31
+    p = np.array([w.p_W for w in turning.profiles[1]])
+    np.testing.assert_allclose(p[0, :2], [0.016, 0.0002])
+    assert len(p) == 11 and 2 not in turning.profiles
+    assert len(crossing.profiles[3]) == 11
+    assert turning.length_mm == pytest.approx(0.8 + 9.0, abs=1e-6)

@@ -24,9 +24,11 @@ skeleton's junction (``_junction_reach_m`` of a branch point) — such steps tak
 nearest measured steps. Where a chain ends (a crack's end, not a junction) and the touches
 felt the crack go on past it — the visual mask often loses a crack's thin end — the crack is
 carried on as far as they felt it (``_extension``). Where the touches felt an arm no chain
-follows — two arms a millimetre or two apart, one crack to the camera — and two touches felt it,
-it is a branch of the crack, profiled from the tactile centreline alone (``tactile_branches``).
-Pure functions.
+follows — two arms a millimetre or two apart, one crack to the camera — and two touches each
+felt ``min_branch_mm`` of it, it is a branch of the crack, profiled from the tactile centreline
+alone (``tactile_branches``). A stretch of crack two pieces follow — the camera's skeleton
+breaks a junction into short edges, which may run along a branch that is a crack of its own — is
+reported once (``drop_repeated_stretches``). Pure functions.
 """
 
 from __future__ import annotations
@@ -71,9 +73,6 @@ BRANCH_LINK_M = 0.0002
 # A branch leaves its crack's centreline at most this far back from where its points leave the
 # centreline's band: branch_offset_mm / sin(angle) for arms parting at 6° or more.
 FORK_REACH_M = 0.005
-# A branch is kept where ``branch_touches`` touches felt this share of its steps: the tactile
-# network's false crack near a junction is one view's, a real arm is under every view over it.
-BRANCH_SEEN_SHARE = 0.75
 
 
 @dataclass(frozen=True)
@@ -300,12 +299,12 @@ def tactile_branches(points_W: np.ndarray, widths_m: np.ndarray, touch: np.ndarr
                      pieces: list[list[WidthSample]], config: CracksConfig
                      ) -> list[list[WidthSample]]:
     """Branches of a crack the touches felt and no centreline follows (the camera saw two arms a
-    millimetre or two apart as one crack), where ``branch_touches`` of the touches (``touch``:
-    each point's) felt it (``BRANCH_SEEN_SHARE``): the tactile centreline points outside every
+    millimetre or two apart as one crack): the tactile centreline points outside every
     centreline piece (``pieces``: of every crack — a view also sees the cracks beside the one it
     was planned for) by more than ``branch_offset_mm`` or half the piece's width there
     (skeleton points inside a wide crack are not another branch), linked into pieces (points within
-    ``BRANCH_LINK_M``) at least ``min_branch_mm`` long along themselves. Each is profiled every
+    ``BRANCH_LINK_M``), of which at least ``branch_touches`` touches (``touch``: each point's)
+    each felt ``min_branch_mm`` or more along the piece. Each is profiled every
     ``profile_step_mm`` along its points' geodesic order (the median position and width of the
     step's points; junction points, NaN widths, give none) and starts at its fork (``_fork``:
     of its two ends, the one carried back the shorter way to a centreline), or else at the
@@ -342,14 +341,16 @@ def tactile_branches(points_W: np.ndarray, widths_m: np.ndarray, touch: np.ndarr
         reach = dijkstra(graph, directed=False, indices=members[0])
         start = members[np.argmax(reach[members])]
         s_m = dijkstra(graph, directed=False, indices=start)[members]
-        if s_m.max() < config.min_branch_mm / 1e3:
-            continue
         p, w, by = points_W[far][members], widths_m[far][members], touch[far][members]
-        which = (s_m / step).astype(int)
-        seen = np.mean([len(set(by[which == b])) >= config.branch_touches
-                        for b in np.unique(which)])
-        if seen < BRANCH_SEEN_SHARE:
+        # How much of the piece each touch felt, along it: where two arms part, the view over
+        # the fork may see them merged and the next one apart, so no share of the piece is asked
+        # of every touch; the network's false piece near a junction is shorter than this in all
+        # views but one.
+        spans_m = sorted((float(np.ptp(s_m[by == t])) for t in np.unique(by)), reverse=True)
+        if (len(spans_m) < config.branch_touches
+                or spans_m[config.branch_touches - 1] < config.min_branch_mm / 1e3):
             continue
+        which = (s_m / step).astype(int)
         steps = [(np.median(p[which == b], axis=0),
                   np.nanmedian(w[which == b]) if np.isfinite(w[which == b]).mean() >= 0.5
                   else np.nan) for b in np.unique(which)]
@@ -474,10 +475,41 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
                                              config, tangent_W[ours], at_branch, at_end)
         cracks.append(crack)
         found.append((tactile_W, tactile_width, recon.centreline_touch[mine]))
+    drop_repeated_stretches(cracks, config.branch_offset_mm / 1e3)
     explained = [samples for crack in cracks for _, samples in crack.pieces]
     for crack, (tactile_W, tactile_width, touch) in zip(cracks, found):
         crack.branches = tactile_branches(tactile_W, tactile_width, touch, explained, config)
     return cracks
+
+
+def drop_repeated_stretches(cracks: list[Crack], on_m: float) -> None:
+    """Each stretch of crack in one piece only (in place): the pieces of the real cracks, then
+    the others', longest first, each cut back at its ends while its samples lie within ``on_m``
+    of a piece kept before it (the last such sample stays, so the piece still meets the one it
+    runs into); a piece lying on kept ones from end to end is dropped, unless it is its crack's
+    last. Only the ends: a crack crossing another is near it at one sample, and keeps it."""
+    order = sorted(((crack, e) for crack in cracks for e, samples in crack.profiles.items()
+                    if len(samples) > 1),
+                   key=lambda ce: (ce[0].verdict != REAL, -_length_m(ce[0].profiles[ce[1]])))
+    kept: list[np.ndarray] = []
+    for crack, e in order:
+        samples = crack.profiles[e]
+        if kept:
+            distance, _ = cKDTree(np.concatenate(kept)).query([w.p_W for w in samples])
+            apart = np.nonzero(distance > on_m)[0]
+            if not len(apart):
+                if len([p for p in crack.profiles.values() if len(p) > 1]) > 1:
+                    del crack.profiles[e]
+                    continue
+            else:
+                samples = samples[max(apart[0] - 1, 0):apart[-1] + 2]
+                crack.profiles[e] = samples
+        kept.append(_resample(np.array([w.p_W for w in samples]), DENSE_STEP_M)[0])
+
+
+def _length_m(samples: list[WidthSample]) -> float:
+    p = np.array([w.p_W for w in samples])
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
 
 
 def crack_record(crack: Crack, X_WS: RigidTransform, config: CracksConfig) -> dict:
