@@ -515,7 +515,8 @@ class CracksConfig:
     An arm the touches felt and no chain follows is a branch of its crack when it lies more than
     ``branch_offset_mm`` (or half the crack's width) off every centreline and ``branch_touches``
     touches each felt ``min_branch_mm`` of it (``tactile.cracks.tactile_branches``); a piece's
-    end within ``branch_offset_mm`` of another piece repeats it and is cut
+    end that runs within ``branch_offset_mm`` of a piece kept before it (real cracks first,
+    longer first) for more than ``min_branch_mm`` repeats it and is cut
     (``tactile.cracks.drop_repeated_stretches``).
     A real crack is compared with the tolerable width of its ``exposure`` in
     ``tolerable_width_mm`` (defaults: ACI 224R-01 Table 4.1 — dry air or protective membrane

@@ -436,16 +436,17 @@ def test_an_arm_two_views_see_apart_over_different_stretches_is_a_branch():
     """A 6 mm arm 2 mm beside its crack's centreline, under two views: one sees it apart over
     its first 4 mm, the next (the view over the fork, where the masks merge the arms) over its
     last 3 mm. Each felt over 2 mm of it (``min_branch_mm``), so it is a branch, though neither
-    felt three quarters of it; an arm one view felt over 4 mm and the other over 1 mm is not."""
+    felt three quarters of it. One view over 5 mm and the other over 1.5 mm is no branch, nor
+    one view over all of it and the other over 0.5 mm at each end (a gap is not felt)."""
     from drake_crack.tactile.cracks import tactile_branches
 
     arm, arm_w = _line_points([0.01, 0.002], [0.016, 0.002], 0.001)
     x = arm[:, 0]
     pieces = [_piece([0.0, 0.0], [0.03, 0.0], 1.0)]
 
-    def seen(first_mm: float, last_mm: float):
+    def seen(first_mm: float, last_mm: float, also_first_mm: float = 0.0):
         a = (x <= 0.01 + first_mm / 1e3)
-        b = (x >= 0.016 - last_mm / 1e3)
+        b = (x >= 0.016 - last_mm / 1e3) | (x <= 0.01 + also_first_mm / 1e3)
         points = np.vstack([arm[a], arm[b] + [3e-5, 0.0, 0.0]])
         return (points, np.concatenate([arm_w[a], arm_w[b]]),
                 np.r_[np.zeros(a.sum(), int), np.ones(b.sum(), int)])
@@ -453,7 +454,9 @@ def test_an_arm_two_views_see_apart_over_different_stretches_is_a_branch():
     (branch,) = tactile_branches(*seen(4.0, 3.0), pieces, CracksConfig())
     assert branch[-1].s_mm >= 5.5
     assert all(w.width_mm == pytest.approx(1.0) for w in branch)
-    assert tactile_branches(*seen(4.0, 1.0), pieces, CracksConfig()) == []
+    assert tactile_branches(*seen(5.0, 1.5), pieces, CracksConfig()) == []
+    assert tactile_branches(*seen(6.0, 0.5, 0.5), pieces, CracksConfig()) == []
+    assert len(tactile_branches(*seen(6.0, 2.5), pieces, CracksConfig())) == 1
 
 
 def test_a_stretch_two_pieces_follow_is_reported_once():
@@ -479,10 +482,31 @@ def test_a_stretch_two_pieces_follow_is_reported_once():
                                                                [0.018, 0.0001], 7))})
     crossing = Crack(2, REAL, [3], profiles={3: samples(line([0.025, -0.005],
                                                              [0.025, 0.005], 11))})
-    drop_repeated_stretches([main, turning, crossing], 0.0005)
+    drop_repeated_stretches([main, turning, crossing], 0.0005, 0.002)
     assert len(main.profiles[0]) == 31
     p = np.array([w.p_W for w in turning.profiles[1]])
     np.testing.assert_allclose(p[0, :2], [0.016, 0.0002])
     assert len(p) == 11 and 2 not in turning.profiles
     assert len(crossing.profiles[3]) == 11
     assert turning.length_mm == pytest.approx(0.8 + 9.0, abs=1e-6)
+
+
+@pytest.mark.parametrize("angle_deg", [90.0, 30.0, 15.0])
+def test_a_junctions_edges_keep_their_length(angle_deg):
+    """One crack of three edges meeting at a junction (a 20 mm edge, its 15 mm continuation and
+    a 10 mm branch leaving at ``angle_deg``): each edge leaves the others within a millimetre or
+    two, so none is cut and the crack is 45 mm long."""
+    from drake_crack.tactile.cracks import Crack, WidthSample, drop_repeated_stretches
+
+    def samples(a, b):
+        a, b = np.r_[a, 0.0], np.r_[b, 0.0]
+        length_mm = 1e3 * np.linalg.norm(b - a)
+        s = np.r_[0.0, np.arange(0.5, length_mm, 1.0), length_mm]
+        return [WidthSample(float(v), a + (b - a) * v / length_mm, 1.0, TACTILE) for v in s]
+
+    t = np.radians(angle_deg)
+    crack = Crack(0, REAL, [0, 1, 2], profiles={
+        0: samples([-0.02, 0.0], [0.0, 0.0]), 1: samples([0.0, 0.0], [0.015, 0.0]),
+        2: samples([0.0, 0.0], [0.01 * np.cos(t), 0.01 * np.sin(t)])})
+    drop_repeated_stretches([crack], 0.0005, 0.002)
+    assert crack.length_mm == pytest.approx(45.0, abs=1e-6)

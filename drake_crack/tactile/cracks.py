@@ -26,9 +26,10 @@ felt the crack go on past it — the visual mask often loses a crack's thin end 
 carried on as far as they felt it (``_extension``). Where the touches felt an arm no chain
 follows — two arms a millimetre or two apart, one crack to the camera — and two touches each
 felt ``min_branch_mm`` of it, it is a branch of the crack, profiled from the tactile centreline
-alone (``tactile_branches``). A stretch of crack two pieces follow — the camera's skeleton
-breaks a junction into short edges, which may run along a branch that is a crack of its own — is
-reported once (``drop_repeated_stretches``). Pure functions.
+alone (``tactile_branches``). A stretch of crack two pieces follow for more than
+``min_branch_mm`` — the camera's skeleton breaks a junction into short edges, which may run along
+a branch that is a crack of its own — is cut from the end of one of them
+(``drop_repeated_stretches``). Pure functions.
 """
 
 from __future__ import annotations
@@ -346,9 +347,9 @@ def tactile_branches(points_W: np.ndarray, widths_m: np.ndarray, touch: np.ndarr
         # the fork may see them merged and the next one apart, so no share of the piece is asked
         # of every touch; the network's false piece near a junction is shorter than this in all
         # views but one.
-        spans_m = sorted((float(np.ptp(s_m[by == t])) for t in np.unique(by)), reverse=True)
-        if (len(spans_m) < config.branch_touches
-                or spans_m[config.branch_touches - 1] < config.min_branch_mm / 1e3):
+        felt_m = sorted((_felt_length_m(s_m[by == t]) for t in np.unique(by)), reverse=True)
+        if (len(felt_m) < config.branch_touches
+                or felt_m[config.branch_touches - 1] < config.min_branch_mm / 1e3):
             continue
         which = (s_m / step).astype(int)
         steps = [(np.median(p[which == b], axis=0),
@@ -379,6 +380,13 @@ def tactile_branches(points_W: np.ndarray, widths_m: np.ndarray, touch: np.ndarr
         branches.append([WidthSample(round(float(a), 3), q, 1e3 * float(x), TACTILE)
                          for a, q, x in zip(s_mm, positions, widths)])
     return branches
+
+
+def _felt_length_m(s_m: np.ndarray) -> float:
+    """The length along a branch that points at arclengths ``s_m`` cover: the steps between
+    neighbours up to ``BRANCH_LINK_M`` apart (a gap is not felt)."""
+    steps = np.diff(np.sort(s_m))
+    return float(steps[steps <= BRANCH_LINK_M].sum())
 
 
 def _fork(branch_W: np.ndarray, tree: cKDTree, dense_W: np.ndarray
@@ -475,19 +483,23 @@ def find_cracks(plan, report, log, visual_mask: np.ndarray, K: np.ndarray, X_WC:
                                              config, tangent_W[ours], at_branch, at_end)
         cracks.append(crack)
         found.append((tactile_W, tactile_width, recon.centreline_touch[mine]))
-    drop_repeated_stretches(cracks, config.branch_offset_mm / 1e3)
     explained = [samples for crack in cracks for _, samples in crack.pieces]
+    drop_repeated_stretches(cracks, config.branch_offset_mm / 1e3, config.min_branch_mm / 1e3)
     for crack, (tactile_W, tactile_width, touch) in zip(cracks, found):
         crack.branches = tactile_branches(tactile_W, tactile_width, touch, explained, config)
     return cracks
 
 
-def drop_repeated_stretches(cracks: list[Crack], on_m: float) -> None:
-    """Each stretch of crack in one piece only (in place): the pieces of the real cracks, then
-    the others', longest first, each cut back at its ends while its samples lie within ``on_m``
-    of a piece kept before it (the last such sample stays, so the piece still meets the one it
-    runs into); a piece lying on kept ones from end to end is dropped, unless it is its crack's
-    last. Only the ends: a crack crossing another is near it at one sample, and keeps it."""
+def drop_repeated_stretches(cracks: list[Crack], on_m: float, min_m: float) -> None:
+    """A stretch two pieces follow, in one of them only (in place). The pieces of the real
+    cracks, then the others', longest first: each piece's end that lies within ``on_m`` of a
+    piece kept before it for more than ``min_m`` along it is cut back to its last sample that
+    near (which stays, so the piece still reaches within ``on_m`` of the one it runs into); a
+    shorter run is where an edge leaves a junction, not a repeat. A piece lying on kept ones from
+    end to end is dropped, unless it is its crack's last (a crack keeps a centreline: its
+    verdict and touches are reported with it, so that stretch counts twice). Only ends are cut:
+    a crack crossing another is near it over a millimetre or so, and keeps it. Samples keep
+    their ``s_mm``, the distance along the planned edge."""
     order = sorted(((crack, e) for crack in cracks for e, samples in crack.profiles.items()
                     if len(samples) > 1),
                    key=lambda ce: (ce[0].verdict != REAL, -_length_m(ce[0].profiles[ce[1]])))
@@ -502,14 +514,20 @@ def drop_repeated_stretches(cracks: list[Crack], on_m: float) -> None:
                     del crack.profiles[e]
                     continue
             else:
-                samples = samples[max(apart[0] - 1, 0):apart[-1] + 2]
+                first, last = max(apart[0] - 1, 0), min(apart[-1] + 1, len(samples) - 1)
+                if _length_m(samples[:first + 1]) <= min_m:
+                    first = 0
+                if _length_m(samples[last:]) <= min_m:
+                    last = len(samples) - 1
+                samples = samples[first:last + 1]
                 crack.profiles[e] = samples
         kept.append(_resample(np.array([w.p_W for w in samples]), DENSE_STEP_M)[0])
 
 
 def _length_m(samples: list[WidthSample]) -> float:
+    """A piece's centreline length (m)."""
     p = np.array([w.p_W for w in samples])
-    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum())
+    return float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) if len(p) > 1 else 0.0
 
 
 def crack_record(crack: Crack, X_WS: RigidTransform, config: CracksConfig) -> dict:
