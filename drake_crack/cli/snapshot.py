@@ -23,6 +23,7 @@ from drake_crack.evaluation.report import ground_truth_overlay
 from drake_crack.scenario import scenario_with
 from drake_crack.station.info import station_info
 from drake_crack.station.station import MakeStation
+from drake_crack.vision.labels import camera_labels
 
 
 def depth_colormap(depth_m: np.ndarray) -> np.ndarray:
@@ -87,7 +88,8 @@ def run_snapshot(scenario_path: str | None = None, structure: str | None = None,
     cv2.imwrite(str(out / "rgb.png"), cv2.cvtColor(rgb[..., :3], cv2.COLOR_RGB2BGR))
     cv2.imwrite(str(out / "depth.png"), depth_colormap(depth))
     np.save(out / "depth_m.npy", depth)
-    cv2.imwrite(str(out / "ground_truth_overlay.png"), ground_truth_overlay(rgb, info))
+    cv2.imwrite(str(out / "ground_truth_overlay.png"), ground_truth_overlay(
+        rgb, camera_labels(info, rgb.shape[:2])))
     write_diagram_svg(diagram, out / "diagram.svg")
     (out / "meshcat.html").write_text(meshcat.StaticHtml())
 

@@ -14,8 +14,7 @@ import cv2
 import numpy as np
 
 from drake_crack.evaluation.metrics import to_structure_frame
-from drake_crack.station.info import StationInfo
-from drake_crack.vision.labels import camera_labels
+from drake_crack.vision.labels import CameraLabels
 
 METHOD_COLORS_BGR = {"vision": (80, 80, 255), "aligned_vision": (0, 0, 220),
                      "passive_tactile": (0, 200, 255), "active_tactile": (0, 180, 0)}
@@ -54,11 +53,10 @@ def crop_camera_pictures(pictures: dict[str, np.ndarray], shape: tuple[int, int]
             for t, img in pictures.items()}
 
 
-def ground_truth_overlay(rgb: np.ndarray, info: StationInfo) -> np.ndarray:
-    """BGR camera image with the outlines of the ground-truth labels (``camera_labels``: a
+def ground_truth_overlay(rgb: np.ndarray, labels: CameraLabels) -> np.ndarray:
+    """BGR camera image with the outlines of its ground-truth labels (``camera_labels``: a
     hairline as its centreline) drawn over it."""
     image = cv2.cvtColor(rgb[..., :3], cv2.COLOR_RGB2BGR)
-    labels = camera_labels(info, image.shape[:2])
     for mask, color in ((labels.real, (0, 220, 0)), (labels.fake, (0, 0, 255))):
         contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_LIST,
                                        cv2.CHAIN_APPROX_NONE)

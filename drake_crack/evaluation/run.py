@@ -311,7 +311,7 @@ def _vision_baselines(active: dict, info: StationInfo, labels, result: dict,
     K, X_WC = info.camera_K, info.X_WC_believed
     result["detection"]["vision"] = pixel_scores(mask, labels)
     pictures["colour image, ground truth (green real, red fake)"] = ground_truth_overlay(
-        active["rgb"], info)
+        active["rgb"], labels)
     pictures["vision mask"] = _mask_picture(active["rgb"], mask)
     methods = []
     for name, reconstruct in (("vision", vision_reconstruction),
