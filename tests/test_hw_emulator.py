@@ -222,6 +222,9 @@ def test_move_l_follows_a_straight_line(ur):
         worst = max(worst, off_line)
         time.sleep(0.005)
     assert worst < 1e-6
+    # The receive stream's latest sample can be the cycle before the end under load (as after
+    # moveJ above): wait for the one at rest rather than read a stale pose.
+    assert _wait(lambda: np.max(np.abs(r.getActualQd())) == 0.0, 1.0)
     np.testing.assert_allclose(r.getActualTCPPose(), goal, atol=1e-6)
     assert c.moveJ(Q0.tolist(), 1.0, 2.0)
 
