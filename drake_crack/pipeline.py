@@ -90,7 +90,8 @@ def MakeInspectionDiagram(scenario: Scenario, run_dir: str | Path | None = None,
     # Frames are segmented off the loop: an arm streaming from it must not stall, and in
     # simulation the network runs beside the physics.
     tactile = builder.AddNamedSystem("tactile_crack_segmenter", TactileCrackSegmenter(
-        TactileSegmentation(tactile_weights), scenario.arm.control_period_s,
+        TactileSegmentation(tactile_weights, wide_gaps=scenario.wide_gaps),
+        scenario.arm.control_period_s,
         (GELSIGHT.image_height_px, GELSIGHT.image_width_px, 3),
         background=True))
     builder.Connect(sequencer.GetOutputPort("touch_log"), tactile.GetInputPort("touch_log"))

@@ -534,6 +534,26 @@ class CracksConfig:
     branch_touches: int = 2
 
 
+@dataclass
+class WideGapConfig:
+    """Gaps wider than the tactile network sees, found in a tactile frame as the strip between
+    two straight rims whose gel falls towards each other (``drake_crack.tactile.wide_gap``).
+
+    A pair of rims is a gap when both run straight across the view (rim pixels — departing from
+    the frame's blur by ``min_deviation`` 8-bit levels over the channels — along ``min_span`` of
+    each line in view, with Hough votes of ``min_votes_fraction`` of the view's short side),
+    within ``parallel_deg`` of each other, at least ``min_width_mm`` apart on the gel (the
+    network is trained on 0.5–3 mm and finds nothing above 3 mm), with no other wall between
+    them. ``enabled: false`` leaves the network's mask alone."""
+
+    enabled: bool = True
+    min_width_mm: float = 3.0
+    parallel_deg: float = 10.0
+    min_span: float = 0.8
+    min_deviation: float = 12.0
+    min_votes_fraction: float = 0.5
+
+
 PLANT_TIME_STEP_S = 0.008
 
 
@@ -559,6 +579,7 @@ class Scenario:
     motion: MotionLimits = field(default_factory=MotionLimits)
     contact_detector: ContactDetectorConfig = field(default_factory=ContactDetectorConfig)
     cracks: CracksConfig = field(default_factory=CracksConfig)
+    wide_gaps: WideGapConfig = field(default_factory=WideGapConfig)
 
 
 class ScenarioError(InputError):
@@ -776,6 +797,17 @@ def _check_cracks(c: "CracksConfig") -> None:
                             f"got {c.branch_touches}")
 
 
+def _check_wide_gaps(w: "WideGapConfig") -> None:
+    if not isinstance(w.enabled, bool):
+        raise ScenarioError(f"wide_gaps.enabled: must be true or false, got {w.enabled!r}")
+    _at_least(w.min_width_mm, "wide_gaps.min_width_mm", 0.0)
+    _within(w.parallel_deg, "wide_gaps.parallel_deg", 0.0, 45.0)
+    _within(w.min_span, "wide_gaps.min_span", 0.0, 1.0)
+    _at_least(w.min_deviation, "wide_gaps.min_deviation", 0.0)
+    _within(w.min_votes_fraction, "wide_gaps.min_votes_fraction", 0.0, 1.0)
+    _at_least(w.min_votes_fraction, "wide_gaps.min_votes_fraction", 0.0)
+
+
 def validate(scenario: Scenario) -> Scenario:
     """Checks the values a schema cannot (lengths, signs, ranges, choices); raises naming the
     key. Loading also checks that the structure's spec file exists."""
@@ -853,6 +885,7 @@ def validate(scenario: Scenario) -> Scenario:
         raise ScenarioError(f"planner.max_depth_window_px: must be at least depth_window_px "
                             f"({s.planner.depth_window_px}), got {s.planner.max_depth_window_px}")
     _check_cracks(s.cracks)
+    _check_wide_gaps(s.wide_gaps)
     if not s.planner.join_angle_deg < 90:
         raise ScenarioError(f"planner.join_angle_deg: must be in (0, 90), "
                             f"got {s.planner.join_angle_deg}")

@@ -354,3 +354,22 @@ def test_a_wide_gap_gets_contacts_whose_views_hold_both_walls(width_mm):
     p_W = np.array(sorted((c.p_W for c in plan.contacts), key=lambda p: p @ along_W))
     assert np.diff(p_W @ along_W).max() <= spacing_m(PARAMS, wide) + 1e-9
     assert len(plan.contacts) >= 3
+
+
+def test_a_contact_over_a_wide_gap_the_mask_covers_in_part_rests_on_the_rims():
+    """A 6 mm gap whose depth reads 8 mm down, the visual mask over its middle 2 mm only: a
+    position window (7 mm) over the gap holds mostly the gap's depth, the pad's view (14 mm)
+    mostly the top face; every contact is planned on the top face, not down the gap."""
+    px_per_mm = K[0, 0] / (0.33 * 1000)
+    depth = plane_depth()
+    rows = slice(int(round(360 - 3 * px_per_mm)), int(round(360 + 3 * px_per_mm)))
+    depth[rows, 380:820] += 0.008
+    mask = np.zeros((H, W), bool)
+    mask[int(round(360 - px_per_mm)):int(round(360 + px_per_mm)), 400:800] = True
+    plan = plan_contacts(mask, depth, K, X_WC, PARAMS)
+    assert len(plan.contacts) >= 3
+    assert plan.lifted_over_view
+    for contact in plan.contacts:
+        assert abs(contact.p_W[2]) < 0.001, contact.p_W
+    flat = plan_contacts(mask, plane_depth(), K, X_WC, PARAMS)
+    assert not flat.lifted_over_view

@@ -14,9 +14,13 @@ from drake_crack.motion.ik import UNREACHABLE
 from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
 from drake_crack.motion.sequencer import TouchTarget, TouchTargets
 from drake_crack.motion.touch_log import load_touches
-from drake_crack.scenario import load_scenario
+from drake_crack.scenario import WideGapConfig, load_scenario
 from drake_crack.station.info import station_info
 from drake_crack.station.station import MakeStation
+from drake_crack.tactile.reconstruction import reconstruct_touch
+# The network's modules are imported before any simulation runs: torchvision imported after a
+# Drake simulator has run in the same process crashes it.
+from drake_crack.tactile.segmenter import TactileSegmentation
 
 DOWN = RotationMatrix.MakeXRotation(np.pi)
 
@@ -237,3 +241,28 @@ def test_a_pressed_pad_over_a_wide_gap_latches_on_the_rims(wide_gap_run, label):
     untouched_mm = (profile < 0.05).sum() * GELSIGHT.view_width_m / GELSIGHT.image_width_px * 1e3
     assert 5.0 < untouched_mm < 7.0
     assert profile[0] > 0.9 and profile[-1] > 0.9
+
+
+@pytest.mark.parametrize("label", ["gap along the long side", "gap across the long side"])
+def test_a_wide_gap_reconstructs_to_both_walls(wide_gap_run, label):
+    """The network finds nothing in a 6 mm gap (its training widths end at 3 mm); the strip
+    between the rims (``tactile.wide_gap``) reconstructs to both walls, each within 0.2 mm of
+    the true one along the whole view, and a width within 0.2 mm of 6 mm — through the touch's
+    measured flange pose and the believed mount, with the scenario's mount and arm errors."""
+    from drake_crack.station.gelsight import GELSIGHT
+
+    r = wide_gap_run[label]
+    info = station_info(load_scenario())
+    network_only = TactileSegmentation(wide_gaps=WideGapConfig(enabled=False))
+    assert network_only.segment(r.image).mean() < 0.01
+    mask = TactileSegmentation().segment(r.image)
+    touch = reconstruct_touch(mask, RigidTransform(r.X_WE), info.X_EC_believed,
+                              press_force_N=r.press_force_N)
+    p_S = np.array([info.X_WS.inverse().multiply(p) for p in touch.outline_W])
+    half_width_m = WIDE_GAP["cracks"][0]["width"] / 2
+    assert np.all(np.abs(np.abs(p_S[:, 1]) - half_width_m) < 0.0002)
+    view_along_m = GELSIGHT.view_height_m if label.endswith("across the long side") else \
+        GELSIGHT.view_width_m
+    for wall in (p_S[p_S[:, 1] > 0], p_S[p_S[:, 1] < 0]):
+        assert np.ptp(wall[:, 0]) > 0.9 * view_along_m
+    assert abs(np.median(touch.width_m) - 2 * half_width_m) < 0.0002

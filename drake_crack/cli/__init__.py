@@ -170,10 +170,15 @@ def _eval(args) -> int:
         result = evaluate_vision(args.weights or DEFAULT_VISION_WEIGHTS, args.scenario, args.out)
         table, written = format_table(result), "eval_vision.json"
     else:
+        from drake_crack.scenario import load_scenario
         from drake_crack.tactile.evaluate import evaluate_tactile, format_table
         from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
 
-        result = evaluate_tactile(args.weights or DEFAULT_TACTILE_WEIGHTS, args.data, args.out)
+        wide_gaps = load_scenario(args.scenario).wide_gaps
+        if args.no_wide_gaps:
+            wide_gaps = replace(wide_gaps, enabled=False)
+        result = evaluate_tactile(args.weights or DEFAULT_TACTILE_WEIGHTS, args.data, args.out,
+                                  wide_gaps=wide_gaps)
         table, written = format_table(result), "eval_tactile.json"
     if args.json:
         import json
@@ -209,8 +214,11 @@ def _bench(args) -> int:
         raise InputError(f"--tactile-weights: {weights} is not a file")
     tactile = None
     if Path(args.tactile_data, "test").exists():
-        tactile = {k: v for k, v in evaluate_tactile(weights, data_dir=args.tactile_data,
-                                                     out_dir=None).items() if k != "per_image"}
+        from drake_crack.scenario import load_scenario
+
+        tactile = {k: v for k, v in evaluate_tactile(
+            weights, data_dir=args.tactile_data, out_dir=None,
+            wide_gaps=load_scenario(args.scenario).wide_gaps).items() if k != "per_image"}
     result = run_bench(tuple(args.structures), tuple(args.seeds), tuple(args.passive),
                        args.out, tactile, args.scenario, _workers(args), args.ray_address,
                        weights)
@@ -416,6 +424,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--weights", default=None, help="weights file (default: the shipped one)")
     p.add_argument("--scenario", default=None)
     p.add_argument("--data", default="data/tactile", help="tactile: the data set folder")
+    p.add_argument("--no-wide-gaps", action="store_true",
+                   help="tactile on the held-out set: the network's mask alone, without the "
+                        "strips between the walls of gaps wider than it sees (the scenario's "
+                        "wide_gaps; a folder given by --images is always scored on the network "
+                        "alone)")
     p.add_argument("--images", default=None, help="a labelled folder's images (PNG/JPG) instead "
                                                   "of the built-in test set")
     p.add_argument("--masks", default=None, help="its masks: same stems, crack where > 0")

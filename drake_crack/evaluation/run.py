@@ -251,7 +251,7 @@ def run_passive(scenario: Scenario, out: Path, tactile_weights, limit_s: float) 
     station = diagram.GetSubsystemByName("station")
     reference = station.GetOutputPort("gelsight.reference_image").Eval(
         station.GetMyContextFromRoot(context))
-    segmentation = TactileSegmentation(tactile_weights)
+    segmentation = TactileSegmentation(tactile_weights, wide_gaps=scenario.wide_gaps)
     threshold = RejectionParams().min_area_fraction
     touches = []
     for record in (r for r in log.records if r.captured):

@@ -12,6 +12,10 @@ turn the sensor across its own crack. On a wide crack (``planner.wide_gap_share`
 turned across it instead, so that both walls fall inside it, and its contacts are spaced by the
 short side. The pad normal is opposite the local surface normal fitted
 to the depth, so tilted and curved surfaces are touched perpendicularly (the paper's future work).
+A contact sits on the surface its position window fits, unless that plane lies more than the
+inlier band off the plane of the view-sized window (``normal_window_px``): the pad rests on the
+surface across its view, and a small window over a wide gap the visual mask covers only in part
+holds mostly the camera's depth down the gap (measured: 3 mm low over a 5 mm gap).
 
 Pure functions: no Drake systems here (``drake_crack.planning.system`` wraps them).
 """
@@ -90,6 +94,8 @@ class ContactPlan:
     capture_time_s: float = float("nan")     # of the capture it was planned from (the system's)
     joins: int = 0                           # fragments joined across gaps (``find_joins``)
     wide_edges: set[int] = field(default_factory=set)   # touched with the view turned across
+    # Contacts lifted onto the view-sized window's plane, their position window's lying off it
+    lifted_over_view: set[int] = field(default_factory=set)
 
     def __deepcopy__(self, memo) -> "ContactPlan":
         # A published plan is never changed; Drake clones the planner's state on every poll, and
@@ -106,7 +112,9 @@ class ContactPlan:
             "edges": {str(k): np.round(v, 6).tolist() for k, v in self.edges.items()},
             "part_outline_W": np.round(self.part_outline_W, 6).tolist(),
             "key_points": [{"pixel_rc": list(map(int, p)), "kind": k}
-                           for p, k in self.key_points]}
+                           for p, k in self.key_points],
+            "wide_edges": sorted(self.wide_edges),
+            "lifted_over_view": sorted(self.lifted_over_view)}
 
     def contacts_on(self, edge: int) -> list[Contact]:
         """The contacts covering an edge, in order along it."""
@@ -236,11 +244,18 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
 
     # The sensor is oriented by the surface over about its own view, not the position window.
     slot_pixels = np.array([slot["pixel"] for slot in slots.values()]).reshape(-1, 2)
-    normals = lift_pixels(slot_pixels, depth_m, K, X_WC, exclude=mask, params=params,
-                          window_px=params.normal_window_px).n_W
-    for (key, slot), n in zip(slots.items(), normals):
+    view = lift_pixels(slot_pixels, depth_m, K, X_WC, exclude=mask, params=params,
+                       window_px=params.normal_window_px)
+    inlier_m = params.depth_inlier_mm / 1e3
+    for (key, slot), n, p_view in zip(slots.items(), view.n_W, view.p_W):
         r, c = slot["pixel"]
         p = p_img[r, c]
+        # The pad rests on the surface across its view. A position window whose plane lies
+        # off that surface by more than the inlier band fitted another one: beside a wide
+        # gap the visual mask leaves out, the camera's depth down the gap fills most of it.
+        if abs((p - p_view) @ n) > inlier_m:
+            p = p_view
+            plan.lifted_over_view.add(len(plan.contacts))
         if slot["neighbours"]:
             nearest = min(slot["neighbours"], key=lambda o: np.linalg.norm(
                 p_img[slots[o]["pixel"]] - p))

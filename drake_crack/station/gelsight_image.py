@@ -121,6 +121,18 @@ class TactileRenderer:
         image = lambert @ self._diffuse_rgb + specular @ self._specular_rgb + self._ambient_rgb
         return image.reshape(*height_m.shape, 3)
 
+    def colour_per_gradient(self, slope: float = 0.05) -> np.ndarray:
+        """(3, 2): the 8-bit RGB change at the pad's centre per unit slope of the gel's height
+        towards increasing image column and row — the linearised colour-to-gradient model a
+        GelSight's photometric calibration (a pressed ball) measures, here read off the shading
+        of gel planes tilted by ``slope``."""
+        h, w = self._small
+        rows, cols = np.mgrid[0:h, 0:w].astype(np.float32) * np.float32(self._pixel_m)
+        flat = self.shade(np.zeros((h, w), np.float32))[h // 2, w // 2]
+        return np.column_stack([
+            (self.shade(np.float32(slope) * tilt)[h // 2, w // 2] - flat) / slope * 255.0
+            for tilt in (cols, rows)])
+
     def _cut(self, bank: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         r, c = rng.integers(0, self.NOISE_MARGIN_PX, 2)
         h, w = self._shape

@@ -6,6 +6,7 @@ so neither a training split is scored as held out nor a new set rendered inside 
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -13,6 +14,7 @@ import cv2
 import numpy as np
 from tqdm import tqdm
 
+from drake_crack.scenario import WideGapConfig
 from drake_crack.tactile.dataset import TactileDatasetParams, make_tactile_dataset
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
 from drake_crack.vision import metrics
@@ -31,13 +33,16 @@ def evaluate_tactile(weights: str | Path = DEFAULT_TACTILE_WEIGHTS,
                      data_dir: str | Path = "data/tactile",
                      out_dir: str | Path | None = "runs/eval_tactile",
                      overlays: int = 12,
-                     dataset: TactileDatasetParams = TactileDatasetParams()) -> dict:
-    """Table I of ``weights`` on ``data_dir``/test (rendered with ``dataset`` when missing)."""
+                     dataset: TactileDatasetParams = TactileDatasetParams(),
+                     wide_gaps: WideGapConfig | None = None) -> dict:
+    """Table I of ``weights`` on ``data_dir``/test (rendered with ``dataset`` when missing), the
+    segmentation's masks with the wide gaps ``wide_gaps`` finds (``tactile.wide_gap``)."""
     if (Path(data_dir) / "images").is_dir():
         raise DatasetError(f"--data {data_dir}: holds images/, so it is one split of a data set; "
                            f"give the data set's folder (the one with test/), "
                            f"e.g. {Path(data_dir).parent}")
-    segmentation = TactileSegmentation(weights)
+    wide_gaps = wide_gaps if wide_gaps is not None else WideGapConfig()
+    segmentation = TactileSegmentation(weights, wide_gaps=wide_gaps)
     test = Path(data_dir) / "test"
     if not (test / "images").is_dir():
         print(f"{test} not found: rendering the held-out structures of the tactile data set "
@@ -64,7 +69,8 @@ def evaluate_tactile(weights: str | Path = DEFAULT_TACTILE_WEIGHTS,
         if out is not None and k < overlays:
             cv2.imwrite(str(out / f"{stem}.png"), overlay(rgb, pred, truth, np.zeros_like(truth)))
     pred, truth = np.concatenate(preds), np.concatenate(truths)
-    result = {"weights": str(weights), "test_images": len(pairs),
+    result = {"weights": str(weights), "wide_gaps": dataclasses.asdict(wide_gaps),
+              "test_images": len(pairs),
               "iou": metrics.iou(pred, truth), "tp_rate": true_positive_rate(pred, truth),
               "pix_acc": metrics.pixel_accuracy(pred, truth), "per_image": per_image}
     if out is not None:

@@ -39,20 +39,11 @@ from drake_crack.planning.part_outline import distance_to_outline
 from drake_crack.regions import region_outline
 from drake_crack.skeleton import skeleton_graph, thin
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
+from drake_crack.tactile.rims import departure, line_pixels, same_line, straight_rims
 from drake_crack.geometry import project_points
 
 # Crack regions smaller than this (pixels) in a tactile mask are speckle, not cracks.
 MIN_REGION_PX = 30
-# Hough lines closer than this in angle and offset are one rim of the tactile image: a rim and
-# the blur round it are ~40 px (0.9 mm) across.
-SAME_RIM_DEG = 5.0
-SAME_RIM_PX = 40.0
-# A rim is where the tactile image departs from its blur at this scale (px, σ): wider than a
-# wall's shading, so the rim stands out of it, narrow enough not to spread it.
-RIM_BLUR_PX = 8.0
-# The Hough accumulator's steps for rims.
-HOUGH_RHO_PX = 2
-HOUGH_THETA_DEG = 1.0
 # A rim the crack mask runs along for this share of its length is a crack's wall.
 WALL_ALONG_SHARE = 0.5
 # Skeleton points within this many times a junction's inscribed radius of a branch point measure
@@ -118,27 +109,6 @@ def lies_along_outline(region_W: np.ndarray, part_outline_W: np.ndarray, band_m:
     return bool(along >= np.cos(np.radians(parallel_deg)))
 
 
-def _line_pixels(rho: float, theta: float, shape: tuple[int, int]) -> np.ndarray:
-    """(N, 2) (row, col) points, one pixel apart, of the line col·cos θ + row·sin θ = ρ inside
-    an image of ``shape``."""
-    h, w = shape
-    c, s = np.cos(theta), np.sin(theta)
-    t = np.arange(-int(np.hypot(h, w)) - abs(int(rho)), int(np.hypot(h, w)) + abs(int(rho)))
-    cols, rows = rho * c - t * s, rho * s + t * c
-    inside = (cols >= 0) & (cols <= w - 1) & (rows >= 0) & (rows <= h - 1)
-    return np.column_stack([rows[inside], cols[inside]])
-
-
-def _as_line(rho: float, theta: float, rho_ref: float, theta_ref: float,
-             max_offset_px: float = SAME_RIM_PX) -> tuple[float, float] | None:
-    """The Hough line (ρ, θ) written like the reference line — (ρ, θ) and (−ρ, θ ± π) are one
-    line — if it lies within ``SAME_RIM_DEG`` and ``max_offset_px`` of it; else None."""
-    for r, t in ((rho, theta), (-rho, theta - np.pi), (-rho, theta + np.pi)):
-        if abs(t - theta_ref) < np.radians(SAME_RIM_DEG) and abs(r - rho_ref) < max_offset_px:
-            return r, t
-    return None
-
-
 def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransform,
                    part_outline_W: np.ndarray, band_m: float, parallel_deg: float,
                    min_deviation: float, min_votes_fraction: float, min_span: float,
@@ -147,11 +117,10 @@ def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransf
     """The part's edge as the touch felt it, or None. Returned as ``(cos θ, sin θ, ρ)`` with
     col·cos θ + row·sin θ − ρ > 0 on the part's side (pixels).
 
-    Candidates are the straight rims of the tactile image (where it departs from its own blur,
-    ``RIM_BLUR_PX``, by more than ``min_deviation``, 8-bit levels summed over the channels;
-    a rim's Hough lines averaged into one) running across at least ``min_votes_fraction`` of
-    the view's short side, lying (median) within ``band_m`` of the outline the camera saw and
-    within ``parallel_deg`` of its nearest side. A crack's wall is such a rim too; the edge's
+    Candidates are the straight rims of the tactile image (``tactile.rims.straight_rims``:
+    where it departs from its own blur by more than ``min_deviation``) running across at least
+    ``min_votes_fraction`` of the view's short side, lying (median) within ``band_m`` of the
+    outline the camera saw and within ``parallel_deg`` of its nearest side. A crack's wall is such a rim too; the edge's
     runs across the whole view (rim on at least ``min_span`` of the line's length in view), a
     wall's only as far as the crack runs straight, and the crack mask runs along a wall (within
     ``wrap_px``) over ``WALL_ALONG_SHARE`` of its length or more. Of what is left, the rim
@@ -161,12 +130,8 @@ def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransf
     if image is None or len(part_outline_W) < 3:
         return None
     shape = mask.shape
-    picture = np.asarray(image, np.float32)
-    rims = (np.abs(picture - cv2.GaussianBlur(picture, (0, 0), RIM_BLUR_PX)).sum(axis=2)
-            > min_deviation).astype(np.uint8)
-    lines = cv2.HoughLines(rims, HOUGH_RHO_PX, np.radians(HOUGH_THETA_DEG),
-                           int(min_votes_fraction * min(shape)))
-    if lines is None:
+    rims, lines = straight_rims(departure(image), min_deviation, min_votes_fraction)
+    if not lines:
         return None
     K = webcam_K(geometry)
     R, p = X_WC.rotation().matrix(), X_WC.translation()
@@ -174,19 +139,9 @@ def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransf
     centre_px = K @ centre_C / centre_C[2]
     near_crack = cv2.dilate(np.asarray(mask, np.uint8),
                             np.ones((2 * int(wrap_px) + 1,) * 2, np.uint8)).astype(bool)
-    clusters: list[list[tuple[float, float]]] = []     # each rim's Hough lines, strongest first
-    for rho, theta in lines[:, 0]:
-        for cluster in clusters:
-            same = _as_line(float(rho), float(theta), *cluster[0])
-            if same is not None:
-                cluster.append(same)
-                break
-        else:
-            clusters.append([(float(rho), float(theta))])
     rims_found = []                   # (ρ, θ) of each rim near the outline, strongest first
-    for cluster in clusters:
-        rho, theta = np.mean(cluster, axis=0)
-        pixels = _line_pixels(rho, theta, shape)
+    for rho, theta in lines:
+        pixels = line_pixels(rho, theta, shape)
         if len(pixels) < 2:
             continue
         points_W = pixels_to_webcam(pixels, geometry) @ R.T + p
@@ -200,10 +155,10 @@ def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransf
     best, best_out = None, -np.inf
     for rho, theta in rims_found:
         # Rims of other sides of the part (a corner in view) are not this side's.
-        if _as_line(rho, theta, *rims_found[0], max_offset_px=np.inf) is None:
+        if same_line(rho, theta, *rims_found[0], max_offset_px=np.inf) is None:
             continue
         c, s = np.cos(theta), np.sin(theta)
-        rows, cols = np.round(_line_pixels(rho, theta, shape)).astype(int).T
+        rows, cols = np.round(line_pixels(rho, theta, shape)).astype(int).T
         if (rims[rows, cols].mean() < min_span
                 or near_crack[rows, cols].mean() >= WALL_ALONG_SHARE):
             continue

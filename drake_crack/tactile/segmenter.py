@@ -20,7 +20,9 @@ from pydrake.systems.framework import LeafSystem
 
 from drake_crack.motion.touch_log import TouchLog
 from drake_crack.paths import MODELS_DIR
+from drake_crack.scenario import WideGapConfig
 from drake_crack.station.gelsight_variation import difference_image
+from drake_crack.tactile.wide_gap import wide_gap_mask, with_wide_gaps
 from drake_crack.vision.errors import WeightsError
 from drake_crack.vision.model import (InferenceNetwork, load_weights, predict_probability,
                                       resolve_precision)
@@ -51,7 +53,8 @@ class TactileSegmentation:
 
     def __init__(self, weights_path: str | Path = DEFAULT_TACTILE_WEIGHTS,
                  model: torch.nn.Module | None = None, input_scale: float = 1.0,
-                 threshold: float | None = None, precision: str = "auto"):
+                 threshold: float | None = None, precision: str = "auto",
+                 wide_gaps: WideGapConfig | None = None):
         if model is None:
             model, config, _ = load_weights(weights_path, "tactile")
             input_scale = config.input_scale
@@ -63,10 +66,14 @@ class TactileSegmentation:
         self.threshold = 0.5 if threshold is None else threshold
         self.autocast = resolve_precision(precision)
         self.weights = Path(weights_path)
+        self.wide_gaps = wide_gaps if wide_gaps is not None else WideGapConfig()
 
     def segment(self, image: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
-        """The crack mask of one frame; ``reference``, the sensor's no-contact frame, is needed
-        by a model whose card says ``input: difference`` (and unused otherwise)."""
+        """The crack mask of one frame: the network's, and the strips between the walls of gaps
+        wider than it sees (``tactile.wide_gap``, ``wide_gaps``); ``reference``, the sensor's
+        no-contact frame, is needed by a model whose card says ``input: difference`` (and
+        unused otherwise)."""
+        raw = image
         if self.input == "difference":
             if reference is None:
                 raise WeightsError(f"{self.weights.name}: reads difference images (its card: "
@@ -74,7 +81,7 @@ class TactileSegmentation:
                                    "sensor's no-contact reference frame")
             image = difference_image(image, reference)
         probability = predict_probability(self.network, image, self.autocast, self.input_scale)
-        return probability > self.threshold
+        return with_wide_gaps(probability > self.threshold, wide_gap_mask(raw, self.wide_gaps))
 
 
 class TactileCrackSegmenter(LeafSystem):

@@ -1,0 +1,99 @@
+"""Straight rims of a tactile frame: where the gel bends over an edge it rests on.
+
+Flat gel looks the same pressed or not; the picture changes only where the gel's surface slopes,
+which on a rigid part is at an edge the gel rests on — a crack's wall, the part's own edge. A
+straight such edge is a straight line in the picture that departs from the picture's blur
+(``RIM_BLUR_PX``). ``straight_rims`` finds them (Hough lines on the departure, the lines of one
+rim averaged into one); ``drake_crack.tactile.reconstruction.felt_part_edge`` picks the part's edge
+among them and ``drake_crack.tactile.wide_gap`` the two walls of a gap the pad bridges. Lines are
+written as OpenCV's Hough lines: col·cos θ + row·sin θ = ρ (pixels). Pure functions.
+"""
+
+from __future__ import annotations
+
+import cv2
+import numpy as np
+
+# Hough lines closer than this in angle and offset are one rim of the tactile image: a rim and
+# the blur round it are ~40 px (0.9 mm) across.
+SAME_RIM_DEG = 5.0
+SAME_RIM_PX = 40.0
+# A rim is where the tactile image departs from its blur at this scale (px, σ): wider than a
+# wall's shading, so the rim stands out of it, narrow enough not to spread it.
+RIM_BLUR_PX = 8.0
+# The Hough accumulator's steps for rims.
+HOUGH_RHO_PX = 2
+HOUGH_THETA_DEG = 1.0
+
+
+def departure(image: np.ndarray) -> np.ndarray:
+    """(H, W, 3) float32: the picture less its blur at ``RIM_BLUR_PX`` (8-bit levels)."""
+    picture = np.asarray(image, np.float32)
+    return picture - cv2.GaussianBlur(picture, (0, 0), RIM_BLUR_PX)
+
+
+def same_line(rho: float, theta: float, rho_ref: float, theta_ref: float,
+              max_offset_px: float = SAME_RIM_PX) -> tuple[float, float] | None:
+    """The Hough line (ρ, θ) written like the reference line — (ρ, θ) and (−ρ, θ ± π) are one
+    line — if it lies within ``SAME_RIM_DEG`` and ``max_offset_px`` of it; else None."""
+    for r, t in ((rho, theta), (-rho, theta - np.pi), (-rho, theta + np.pi)):
+        if abs(t - theta_ref) < np.radians(SAME_RIM_DEG) and abs(r - rho_ref) < max_offset_px:
+            return r, t
+    return None
+
+
+def line_pixels(rho: float, theta: float, shape: tuple[int, int]) -> np.ndarray:
+    """(N, 2) (row, col) points, one pixel apart, of the line col·cos θ + row·sin θ = ρ inside
+    an image of ``shape``."""
+    h, w = shape
+    c, s = np.cos(theta), np.sin(theta)
+    t = np.arange(-int(np.hypot(h, w)) - abs(int(rho)), int(np.hypot(h, w)) + abs(int(rho)))
+    cols, rows = rho * c - t * s, rho * s + t * c
+    inside = (cols >= 0) & (cols <= w - 1) & (rows >= 0) & (rows <= h - 1)
+    return np.column_stack([rows[inside], cols[inside]])
+
+
+def straight_rims(departed: np.ndarray, min_deviation: float, min_votes_fraction: float
+                  ) -> tuple[np.ndarray, list[tuple[float, float]]]:
+    """The rim pixels — where the picture departs from its blur (``departed``, from
+    ``departure``) by more than ``min_deviation`` (8-bit levels summed over the channels) — as
+    an (H, W) uint8 image, and the straight rims through them with votes of at least
+    ``min_votes_fraction`` of the image's short side, each ``(ρ, θ)`` the mean of its Hough
+    lines, strongest first."""
+    rims = (np.abs(departed).sum(axis=2) > min_deviation).astype(np.uint8)
+    lines = cv2.HoughLines(rims, HOUGH_RHO_PX, np.radians(HOUGH_THETA_DEG),
+                           int(min_votes_fraction * min(rims.shape)))
+    if lines is None:
+        return rims, []
+    # Each line joins the first rim whose first (strongest) line it matches (``same_line``),
+    # written like that line; the comparison runs against all rims at once.
+    rho, theta = lines[:, 0, 0].astype(float), lines[:, 0, 1].astype(float)
+    variants = np.stack([np.column_stack([rho, theta]), np.column_stack([-rho, theta - np.pi]),
+                         np.column_stack([-rho, theta + np.pi])], axis=1)      # (N, 3, 2)
+    head = np.zeros((len(rho), 2))
+    sums, counts = np.zeros((len(rho), 2)), np.zeros(len(rho))
+    rims_n = 0
+    for k in range(len(rho)):
+        close = ((np.abs(variants[k, :, None, 1] - head[None, :rims_n, 1])
+                  < np.radians(SAME_RIM_DEG))
+                 & (np.abs(variants[k, :, None, 0] - head[None, :rims_n, 0]) < SAME_RIM_PX))
+        matched = np.nonzero(close.any(axis=0))[0]
+        if len(matched):
+            j = matched[0]
+            sums[j] += variants[k, np.argmax(close[:, j])]
+            counts[j] += 1
+        else:
+            head[rims_n] = sums[rims_n] = variants[k, 0]
+            counts[rims_n] = 1
+            rims_n += 1
+    means = sums[:rims_n] / counts[:rims_n, None]
+    return rims, [(float(r), float(t)) for r, t in means]
+
+
+def rim_span(rims: np.ndarray, rho: float, theta: float) -> float:
+    """The share of the line's pixels in view that are rim pixels."""
+    pixels = line_pixels(rho, theta, rims.shape)
+    if not len(pixels):
+        return 0.0
+    rows, cols = np.round(pixels).astype(int).T
+    return float(rims[rows, cols].mean())
