@@ -7,8 +7,8 @@ looks the same pressed or not, so what tells the gap from the part beside it is 
 falls across each rim: a press pushes the touching gel towards the webcam, so the gel's height
 drops into the gap at both walls. That slope's direction is read from the rim's colour through
 the sensor's linearised photometric model (``colour_per_gradient``: the colour change per unit
-slope along columns and rows); only its sign across the rim is used, which a model far off in
-colours and strengths still gives. A pair of straight walls falling towards each other, far
+slope along columns and rows); only its sign across the rim is used, which needs the LEDs'
+layout more than an exact calibration (untested against a model other than the renderer's). A pair of straight walls falling towards each other, far
 enough apart and with no other wall between them (two narrow cracks side by side are four
 walls), bounds a strip of crack, cut where the walls end along it. Where the network already
 marks most of a strip (a gap near the top of its range) its mask stands; elsewhere the strip
