@@ -120,9 +120,9 @@ def felt_part_edge(image: np.ndarray | None, mask: np.ndarray, X_WC: RigidTransf
     Candidates are the straight rims of the tactile image (``tactile.rims.straight_rims``:
     where it departs from its own blur by more than ``min_deviation``) running across at least
     ``min_votes_fraction`` of the view's short side, lying (median) within ``band_m`` of the
-    outline the camera saw and within ``parallel_deg`` of its nearest side. A crack's wall is such a rim too; the edge's
-    runs across the whole view (rim on at least ``min_span`` of the line's length in view), a
-    wall's only as far as the crack runs straight, and the crack mask runs along a wall (within
+    outline the camera saw and within ``parallel_deg`` of its nearest side. A crack's wall is
+    such a rim too; the edge's runs across the whole view (rim on at least ``min_span`` of the
+    line's length in view), a wall's only as far as the crack runs straight, and the crack mask runs along a wall (within
     ``wrap_px``) over ``WALL_ALONG_SHARE`` of its length or more. Of what is left, the rim
     farthest out is the edge: past the part's edge there is nothing to feel. The camera's
     outline is off by the hand-eye error and its own fit (2–4 mm measured at a part's far
