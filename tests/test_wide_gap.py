@@ -6,6 +6,7 @@ import pytest
 from drake_crack.scenario import ScenarioError, WideGapConfig, load_scenario
 from drake_crack.station.gelsight import GELSIGHT, webcam_K
 from drake_crack.station.gelsight_image import TactileRenderer
+from drake_crack.tactile.rims import rims_of_lines, same_line
 from drake_crack.tactile.wide_gap import find_walls, wide_gap_mask, with_wide_gaps
 
 PRESS_M = 0.0003                      # a 5–8 N press indents the gel about this much
@@ -162,3 +163,31 @@ def test_eval_tactile_scores_the_network_alone_on_request(monkeypatch, tmp_path)
                      *flag]) == 0
     assert [w.enabled for w in seen] == [True, False]
     assert seen[1].min_width_mm == load_scenario().wide_gaps.min_width_mm
+
+
+def _rims_line_by_line(rho: np.ndarray, theta: np.ndarray) -> list[tuple[float, float]]:
+    """The rule ``rims_of_lines`` states, applied one line at a time."""
+    rims: list[list[tuple[float, float]]] = []
+    for r, t in zip(rho, theta):
+        for lines in rims:
+            written = same_line(r, t, *lines[0])
+            if written is not None:
+                lines.append(written)
+                break
+        else:
+            rims.append([(r, t)])
+    return [tuple(np.mean(lines, axis=0)) for lines in rims]
+
+
+def test_hough_lines_gather_into_rims_as_line_by_line():
+    """Lines near each other, some written the other way round ((−ρ, θ ± π)), others near two
+    rims at once: the rims are the line-by-line rule's, to float rounding."""
+    rng = np.random.default_rng(3)
+    for _ in range(200):
+        n = int(rng.integers(1, 60))
+        rho = rng.choice([-1.0, 1.0], n) * rng.uniform(0.0, 120.0, n)
+        # Hough's θ lies in [0, π): a line near θ = 0 is also written near θ = π, −ρ.
+        theta = (rng.choice([0.0, np.pi / 2, 1.0], n) + rng.normal(0.0, 0.06, n)) % np.pi
+        found, expected = rims_of_lines(rho, theta), _rims_line_by_line(rho, theta)
+        assert len(found) == len(expected)
+        np.testing.assert_allclose(found, expected, atol=1e-9)

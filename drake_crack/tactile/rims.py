@@ -65,29 +65,28 @@ def straight_rims(departed: np.ndarray, min_deviation: float, min_votes_fraction
                            int(min_votes_fraction * min(rims.shape)))
     if lines is None:
         return rims, []
-    # Each line joins the first rim whose first (strongest) line it matches (``same_line``),
-    # written like that line; the comparison runs against all rims at once.
-    rho, theta = lines[:, 0, 0].astype(float), lines[:, 0, 1].astype(float)
+    return rims, rims_of_lines(lines[:, 0, 0], lines[:, 0, 1])
+
+
+def rims_of_lines(rho: np.ndarray, theta: np.ndarray) -> list[tuple[float, float]]:
+    """Hough lines (ρ, θ), strongest first, gathered into rims: each line joins the first rim
+    whose first (strongest) line it matches (``same_line``), written like that line; each rim
+    is the mean of its lines."""
+    # Rim by rim: the first line no earlier rim took heads the next one, and the lines after it
+    # that no earlier rim took and that match it join it — the order of joining line by line.
+    rho, theta = np.asarray(rho, float), np.asarray(theta, float)
     variants = np.stack([np.column_stack([rho, theta]), np.column_stack([-rho, theta - np.pi]),
                          np.column_stack([-rho, theta + np.pi])], axis=1)      # (N, 3, 2)
-    head = np.zeros((len(rho), 2))
-    sums, counts = np.zeros((len(rho), 2)), np.zeros(len(rho))
-    rims_n = 0
-    for k in range(len(rho)):
-        close = ((np.abs(variants[k, :, None, 1] - head[None, :rims_n, 1])
-                  < np.radians(SAME_RIM_DEG))
-                 & (np.abs(variants[k, :, None, 0] - head[None, :rims_n, 0]) < SAME_RIM_PX))
-        matched = np.nonzero(close.any(axis=0))[0]
-        if len(matched):
-            j = matched[0]
-            sums[j] += variants[k, np.argmax(close[:, j])]
-            counts[j] += 1
-        else:
-            head[rims_n] = sums[rims_n] = variants[k, 0]
-            counts[rims_n] = 1
-            rims_n += 1
-    means = sums[:rims_n] / counts[:rims_n, None]
-    return rims, [(float(r), float(t)) for r, t in means]
+    free = np.ones(len(rho), bool)
+    means = []
+    while free.any():
+        head = variants[np.argmax(free), 0]
+        close = ((np.abs(variants[:, :, 1] - head[1]) < np.radians(SAME_RIM_DEG))
+                 & (np.abs(variants[:, :, 0] - head[0]) < SAME_RIM_PX))        # (N, 3)
+        joins = free & close.any(axis=1)
+        means.append(variants[joins, np.argmax(close[joins], axis=1)].mean(axis=0))
+        free &= ~joins
+    return [(float(r), float(t)) for r, t in means]
 
 
 def rim_span(rims: np.ndarray, rho: float, theta: float) -> float:
