@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from shapely.geometry import Point
+from shapely.geometry import LineString, Point
 from shapely.ops import unary_union
 
 from conftest import first_hit_z, read_obj
@@ -180,7 +180,39 @@ def test_the_generator_draws_its_stated_width_range():
     assert all(np.all((c.widths_m >= 0.002) & (c.widths_m <= 0.005)) for c in spec.cracks)
 
 
+def _branch_separations_m(ranges: RandomSpecRanges, seeds: range) -> tuple[np.ndarray, int, int]:
+    """How far each branch lies from its crack 8 mm after the fork (m); the branches; the marks."""
+    separations, n_marks = [], 0
+    for seed in seeds:
+        cracks = random_spec(seed, ranges=ranges).cracks
+        n_marks += len(cracks)
+        for branch in cracks:
+            for crack in cracks:
+                # A branch starts on a point of its crack's polyline, not at its start.
+                on_crack = np.linalg.norm(crack.points_m - branch.points_m[0], axis=1).min() < 1e-9
+                if (crack is not branch and on_crack
+                        and not np.allclose(crack.points_m[0], branch.points_m[0])):
+                    separations.append(LineString(crack.points_m).distance(
+                        LineString(branch.points_m).interpolate(0.008)))
+    return np.array(separations), len(separations), n_marks
+
+
+def test_shallow_branches_run_alongside_their_crack():
+    """By default a branch leaves its crack at 0.5–1.2 rad (8 mm on it is over 3 mm away); with
+    every crack branched and every branch shallow, the arms run 1–2 mm apart (s09's fork)."""
+    default, _, _ = _branch_separations_m(RandomSpecRanges(), range(1000, 1040))
+    assert default.min() > 0.003
+    forks = RandomSpecRanges(branch_probability=1.0, shallow_branch_share=1.0)
+    shallow, n_branches, n_marks = _branch_separations_m(forks, range(1000, 1040))
+    assert 2 * n_branches == n_marks                       # every crack has its branch
+    assert np.median(shallow) < 0.002 and np.mean(shallow < 0.003) > 0.8
+
+
 @pytest.mark.parametrize("field, value, message", [
+    ("branch_probability", 1.5, "branch_probability: must be within 0-1, got 1.5"),
+    ("shallow_branch_share", -0.1, "shallow_branch_share: must be within 0-1, got -0.1"),
+    ("shallow_branch_angle_rad", (0.3, 0.1),
+     "shallow_branch_angle_rad: must be two numbers 0 < low <= high, got (0.3, 0.1)"),
     ("width_m", (0.003, 0.001), "width_m: must be two numbers 0 < low <= high, got (0.003, 0.001)"),
     ("width_distribution", "normal", "width_distribution: must be one of log-uniform, uniform"),
     ("depth_per_width", -1.0, "depth_per_width: must be >= 0, got -1")])
@@ -258,3 +290,22 @@ def test_workers_building_one_new_structure_at_once_all_get_it(tmp_path, monkeyp
     folder = Path(folders[0])
     assert (folder / "ground_truth.json").exists() and (folder / "raced.obj").exists()
     assert [p.name for p in folder.parent.iterdir()] == [folder.name]
+
+
+def test_cli_draws_shallow_forks_and_names_a_bad_share(tmp_path):
+    run = lambda *args: subprocess.run([sys.executable, "-m", "drake_crack.cli", *args],
+                                       capture_output=True, text=True)
+    out = tmp_path / "fork.yaml"
+    done = run("random-structure", "--seed", "1003", "--spec-only", "--out", str(out),
+               "--branch-probability", "1", "--shallow-branch-share", "1")
+    assert done.returncode == 0, done.stderr
+    assert out.read_text().startswith("# drake-crack random-structure --seed 1003 --fakes any "
+                                      "--branch-probability 1 --shallow-branch-share 1\n")
+    forks = RandomSpecRanges(branch_probability=1.0, shallow_branch_share=1.0)
+    drawn = random_spec(1003, ranges=forks).to_yaml()
+    assert yaml.safe_load(out.read_text()) == yaml.safe_load(drawn)
+    done = run("random-structure", "--seed", "1003", "--spec-only", "--out", str(out),
+               "--shallow-branch-share", "2")
+    assert done.returncode != 0
+    assert done.stderr.strip().splitlines()[-1] == ("drake-crack: error: --shallow-branch-share: "
+                                                    "must be within 0-1, got 2")

@@ -60,11 +60,14 @@ def _random_structure(args) -> int:
     if args.spec_only:
         out = Path(args.out)
         out.parent.mkdir(parents=True, exist_ok=True)
-        widths = "".join(f" --{flag} {value}" for flag, value in (
+        flags = "".join(f" --{flag} {value:g}" if isinstance(value, float) else f" --{flag} {value}"
+                        for flag, value in (
             ("crack-widths-mm", " ".join(f"{v:g}" for v in args.crack_widths_mm or ())),
-            ("width-distribution", args.width_distribution)) if value)
+            ("width-distribution", args.width_distribution),
+            ("branch-probability", args.branch_probability),
+            ("shallow-branch-share", args.shallow_branch_share)) if value not in (None, ""))
         out.write_text(f"# drake-crack random-structure --seed {args.seed} --fakes {args.fakes}"
-                       f"{widths}\n" + spec.to_yaml())
+                       f"{flags}\n" + spec.to_yaml())
         print(f"wrote spec {out}")
         return 0
     files = build_structure(spec, args.out)
@@ -293,7 +296,7 @@ def _add_sweep_arguments(p: argparse.ArgumentParser, what: str) -> None:
                         "starting one")
 
 
-def _add_width_arguments(p: argparse.ArgumentParser) -> None:
+def _add_spec_range_arguments(p: argparse.ArgumentParser) -> None:
     default = RandomSpecRanges()
     low_mm, high_mm = (1000.0 * w for w in default.width_m)
     p.add_argument("--crack-widths-mm", type=float, nargs=2, metavar=("LOW", "HIGH"),
@@ -301,11 +304,18 @@ def _add_width_arguments(p: argparse.ArgumentParser) -> None:
                    help=f"random structures' crack widths (default {low_mm:g} {high_mm:g})")
     p.add_argument("--width-distribution", choices=WIDTH_DISTRIBUTIONS, default=None,
                    help=f"how crack widths are drawn (default {default.width_distribution})")
+    p.add_argument("--branch-probability", type=float, default=None,
+                   help=f"a random crack's chance of a branch (default "
+                        f"{default.branch_probability:g})")
+    p.add_argument("--shallow-branch-share", type=float, default=None,
+                   help=f"the share of branches that run alongside their crack, a ridge of part "
+                        f"between the two (default {default.shallow_branch_share:g})")
 
 
 def _spec_ranges(args) -> RandomSpecRanges:
-    """The random structure generator's ranges with ``--crack-widths-mm`` (mm to m here) and
-    ``--width-distribution`` applied; a bad value is a one-line error naming the flag."""
+    """The random structure generator's ranges with ``--crack-widths-mm`` (mm to m here),
+    ``--width-distribution``, ``--branch-probability`` and ``--shallow-branch-share`` applied; a
+    bad value is a one-line error naming the flag."""
     ranges = RandomSpecRanges()
     if args.crack_widths_mm is not None:
         lo, hi = args.crack_widths_mm
@@ -314,6 +324,12 @@ def _spec_ranges(args) -> RandomSpecRanges:
         ranges = replace(ranges, width_m=(lo / 1000.0, hi / 1000.0))
     if args.width_distribution is not None:
         ranges = replace(ranges, width_distribution=args.width_distribution)
+    for name in ("branch_probability", "shallow_branch_share"):
+        value = getattr(args, name)
+        if value is not None:
+            if not 0.0 <= value <= 1.0:
+                raise InputError(f"--{name.replace('_', '-')}: must be within 0-1, got {value:g}")
+            ranges = replace(ranges, **{name: value})
     return ranges
 
 
@@ -361,7 +377,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--fakes", choices=("any", "yes", "no"), default="any",
                    help="painted fakes: any number (0-3), at least one, or none")
     p.add_argument("--spec-only", action="store_true", help="write only the spec YAML")
-    _add_width_arguments(p)
+    _add_spec_range_arguments(p)
     p.set_defaults(func=_random_structure)
 
     p = sub.add_parser("snapshot", help="build the station, hold the arm, save camera images, "
@@ -393,7 +409,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--structures", default=None,
                    help="tactile: a folder of structure specs touched besides the procedural "
                         "ones (e.g. make-photo-structures' parts: real crack outlines)")
-    _add_width_arguments(p)
+    _add_spec_range_arguments(p)
     _add_sweep_arguments(p, "samples (vision) or structures (tactile) rendered")
     p.set_defaults(func=_make_dataset)
 

@@ -526,7 +526,13 @@ class RandomSpecRanges:
     it (``width_taper``, a factor per point) and a branch has its own width, a share
     (``branch_width_ratio``) of its parent's. Wider cracks run deeper: the depth is at least
     ``depth_per_width`` times the crack's widest point (capped by the part's thickness, where it
-    is cut through). Painted fakes keep the width of a marker line (``fake_width_m``)."""
+    is cut through). Painted fakes keep the width of a marker line (``fake_width_m``).
+
+    A crack has a branch with ``branch_probability``; a branch leaves its crack at
+    ``branch_angle_rad``, or, for ``shallow_branch_share`` of them, at ``shallow_branch_angle_rad``
+    and runs alongside it: two arms a millimetre or two apart with a ridge of part between them,
+    as the fork of the default structure s09. Cracks keep ``clearance_m`` apart, so only such a
+    fork shows a tactile view a ridge that narrow."""
 
     size_x_m: tuple[float, float] = (0.12, 0.18)
     size_y_m: tuple[float, float] = (0.08, 0.12)
@@ -537,6 +543,10 @@ class RandomSpecRanges:
     branch_width_ratio: tuple[float, float] = (0.3, 1.0)
     depth_per_width: float = 2.0
     fake_width_m: tuple[float, float] = (0.0005, 0.003)
+    branch_probability: float = 0.35
+    branch_angle_rad: tuple[float, float] = (0.5, 1.2)
+    shallow_branch_share: float = 0.0
+    shallow_branch_angle_rad: tuple[float, float] = (0.08, 0.25)
     n_cracks: tuple[int, int] = (1, 3)
     n_fakes: tuple[int, int] = (0, 3)
     n_stains: tuple[int, int] = (0, 3)
@@ -548,7 +558,8 @@ class RandomSpecRanges:
     clearance_m: float = 0.004
 
     def __post_init__(self):
-        for name in ("width_m", "fake_width_m", "width_taper", "branch_width_ratio"):
+        for name in ("width_m", "fake_width_m", "width_taper", "branch_width_ratio",
+                     "branch_angle_rad", "shallow_branch_angle_rad"):
             lo, hi = getattr(self, name)
             if not (math.isfinite(lo) and math.isfinite(hi) and 0.0 < lo <= hi):
                 raise StructureSpecError(f"{name}: must be two numbers 0 < low <= high, got "
@@ -557,6 +568,10 @@ class RandomSpecRanges:
             raise StructureSpecError(f"width_distribution: must be one of "
                                      f"{', '.join(WIDTH_DISTRIBUTIONS)}, got "
                                      f"{self.width_distribution!r}")
+        for name in ("branch_probability", "shallow_branch_share"):
+            if not 0.0 <= getattr(self, name) <= 1.0:
+                raise StructureSpecError(f"{name}: must be within 0-1, got "
+                                         f"{getattr(self, name):g}")
         if not (math.isfinite(self.depth_per_width) and self.depth_per_width >= 0.0):
             raise StructureSpecError(f"depth_per_width: must be >= 0, got "
                                      f"{self.depth_per_width:g}")
@@ -638,7 +653,13 @@ def random_spec(seed: int, name: str | None = None, with_fakes: bool | None = No
                 k = int(rng.integers(1, len(main) - 1))
                 seg = main[k + 1] - main[k - 1]
                 side = rng.choice([-1.0, 1.0])
-                branch_heading = np.arctan2(seg[1], seg[0]) + side * rng.uniform(0.5, 1.2)
+                # The share's draw only when there is a share: the defaults' structures stay
+                # those drawn before it existed.
+                share = ranges.shallow_branch_share
+                shallow = share > 0 and rng.random() < share
+                angle = rng.uniform(*(ranges.shallow_branch_angle_rad if shallow
+                                      else ranges.branch_angle_rad))
+                branch_heading = np.arctan2(seg[1], seg[0]) + side * angle
                 branch = _random_path(rng, main[k], branch_heading,
                                       rng.uniform(0.3, 0.6) * LineString(main).length, 0.2,
                                       jitter_m)
@@ -665,7 +686,8 @@ def random_spec(seed: int, name: str | None = None, with_fakes: bool | None = No
 
     for _ in range(int(rng.integers(ranges.n_cracks[0], ranges.n_cracks[1] + 1))):
         marks = place(ranges.crack_length_m, ranges.crack_jitter_m,
-                      with_branch=rng.random() < 0.35, width_m=ranges.draw_width_m(rng),
+                      with_branch=rng.random() < ranges.branch_probability,
+                      width_m=ranges.draw_width_m(rng),
                       width_bounds_m=ranges.width_m)
         if marks is None:
             continue
