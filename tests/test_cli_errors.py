@@ -155,6 +155,12 @@ def test_seeds_and_counts_are_refused_not_changed(capsys, tmp_path):
                       "--out", tmp_path / "d"], "--structures: only for make-dataset tactile")
     _refused(capsys, ["make-dataset", "vision", "--n", "2", "--first-seed", "0",
                       "--out", tmp_path / "d"], "first_seed (--first-seed): 0 overlaps")
+    _refused(capsys, ["make-dataset", "tactile", "--first-seed", "300000",
+                      "--out", tmp_path / "t"], "--first-seed: only for make-dataset vision")
+    _refused(capsys, ["make-dataset", "tactile", "--scenario", "diagrams/sim_cb3.yaml",
+                      "--out", tmp_path / "t"], "--scenario: only for make-dataset vision")
+    _refused(capsys, ["make-dataset", "tactile", "--shallow-branch-share", "1.5",
+                      "--out", tmp_path / "t"], "--shallow-branch-share: must be within 0-1")
     _refused(capsys, ["make-dataset", "tactile", "--crack-widths-mm", "3", "0.5",
                       "--out", tmp_path / "tw"], "--crack-widths-mm: must be 0 < LOW <= HIGH")
     assert not (tmp_path / "tw").exists() or not any((tmp_path / "tw").iterdir())

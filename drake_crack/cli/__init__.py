@@ -106,6 +106,12 @@ def _make_dataset(args) -> int:
     else:
         from drake_crack.tactile.dataset import VARIED, TactileDatasetParams, make_tactile_dataset
 
+        # A tactile structure's seed is its index past FIRST_SEED (the split follows it), and
+        # its touches are the default scenario's.
+        for flag, given in (("--first-seed", args.first_seed is not None),
+                            ("--scenario", args.scenario is not None)):
+            if given:
+                raise InputError(f"{flag}: only for make-dataset vision")
         params = replace(VARIED if args.sensor_variation else TactileDatasetParams(),
                          ranges=_spec_ranges(args))
         if args.n is not None:
@@ -399,9 +405,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(default 24; 0 with --structures: the folder's only)")
     p.add_argument("--out", required=True, help="data set folder (an existing one is completed)")
     p.add_argument("--first-seed", type=SEED, default=None,
-                   help="seed of sample 0 (default 100000; the default structures' seeds 1-21 "
-                        "are refused)")
-    p.add_argument("--scenario", default=None, help="base scenario YAML")
+                   help="vision: seed of sample 0 (default 100000; the default structures' "
+                        "seeds 1-21 are refused)")
+    p.add_argument("--scenario", default=None, help="vision: base scenario YAML")
     p.add_argument("--sensor-variation", action="store_true",
                    help="tactile: a real sensor's variations (LEDs, background, markers, wear, "
                         "exposure, JPEG; deeper, shallower and tilted presses), with each image's "
