@@ -137,6 +137,24 @@ def test_real_folder_loader_pairs_stems_and_reports_problems(tmp_path):
         load_folder(tmp_path / "images", tmp_path / "masks")
 
 
+def test_validation_scores_images_as_the_segmenter_runs_the_model(tmp_path):
+    """A model run at half resolution trains on half-resolution samples, and is validated on the
+    full-resolution images (which ``score_sources`` resizes inside ``predict_probability``, as
+    the segmenters run it) — not on the half-resolution ones, which it would resize again."""
+    from drake_crack.vision.train import DataSource, TrainConfig, split_sources
+
+    _tiny_folder(tmp_path)
+    config = TrainConfig(kind="tactile", model=SegmentationModelConfig(input_scale=0.5),
+                         sources=[DataSource(name="folder", images_dir=str(tmp_path / "images"),
+                                             masks_dir=str(tmp_path / "masks"),
+                                             val_fraction=0.5)])
+    train_set, val_set = split_sources(config)["folder"]
+    assert train_set and val_set
+    assert {s.rgb.shape for s in train_set} == {(36, 45, 3)}
+    assert {s.rgb.shape for s in val_set} == {(72, 90, 3)}
+
+
+
 def test_crop_batches_are_reproducible_per_step(tmp_path):
     _tiny_folder(tmp_path)
     samples = load_folder(tmp_path / "images", tmp_path / "masks")

@@ -5,7 +5,7 @@ meta/) or a real one (``images_dir`` + ``masks_dir``, same stems, masks crack > 
 sampling ``weight``. Each source is split into train and validation by stem (seeded by ``seed``;
 the stems are written to ``split/<source>_{train,val}.txt`` in the run folder). Training draws
 augmented crops (``CropSampler``), each from a source drawn in proportion to the weights;
-validation runs on whole images.
+validation runs on whole images at their own resolution, as the segmenters run the model.
 
 A checkpoint is chosen on a stated score: at the mask threshold where it is best, the mean over
 the sources of each one's score — tolerant F1 (``tolerance_px``) for a ``real`` source, whose
@@ -154,13 +154,18 @@ def load_source(source: DataSource, model_input: str = "rgb") -> list[Sample]:
 
 
 def split_sources(config: TrainConfig) -> dict[str, tuple[list[Sample], list[Sample]]]:
-    """Every source's (train, validation) samples, split by stem with ``config.seed``."""
+    """Every source's (train, validation) samples, split by stem with ``config.seed``: the
+    training side at the model's ``input_scale`` (crops are cut from it), the validation side at
+    the images' own resolution, scored as the segmenters run the model — resized to its input
+    scale inside ``predict_probability`` and the probability brought back — so that checkpoints
+    and the mask threshold are chosen on what the segmenters compute."""
     split = {}
     for source in config.sources:
-        samples = load_source(source, config.model.input)
+        train_set, val_set = split_by_stem(load_source(source, config.model.input),
+                                           source.val_fraction, config.seed)
         if config.model.input_scale != 1.0:
-            samples = [rescale(s, config.model.input_scale) for s in samples]
-        split[source.name] = split_by_stem(samples, source.val_fraction, config.seed)
+            train_set = [rescale(s, config.model.input_scale) for s in train_set]
+        split[source.name] = (train_set, val_set)
     return split
 
 
