@@ -4,7 +4,7 @@
 # .venv/bin/drake-crack make-dataset tactile --sensor-variation --out data/tactile_varied
 # .venv/bin/drake-crack train tactile --config diagrams/train_tactile_varied.yaml
 kind: tactile
-init_weights: models/weights/tactile_default.safetensors
+init_weights: models/weights/tactile_rgb.safetensors
 model:
   encoder: resnet18
   output_stride: 16

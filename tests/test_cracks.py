@@ -281,6 +281,7 @@ def test_background_segmentation_lands_every_frame_in_the_state():
         system = TactileCrackSegmenter(segmentation, 0.01, image.shape, background=background)
         context = system.CreateDefaultContext()
         system.GetInputPort("touch_log").FixValue(context, AbstractValue.Make(TouchLog(records)))
+        system.GetInputPort("gelsight_reference").FixValue(context, AbstractValue.Make(image))
         simulator = Simulator(system, context)
         simulator.Initialize()
         port = system.GetOutputPort("tactile_results")

@@ -201,7 +201,7 @@ WIDE_GAP = {
 @pytest.fixture(scope="module")
 def wide_gap_run(tmp_path_factory):
     """Presses centred on a 6 mm gap cut through a part (issue 25), the gap along the view's
-    long side and across it."""
+    long side and across it: the touches by label, and the GelSight's no-contact frame."""
     import yaml
 
     folder = tmp_path_factory.mktemp("wide_gap")
@@ -216,13 +216,16 @@ def wide_gap_run(tmp_path_factory):
         TouchTarget(RigidTransform(DOWN @ across, info.X_WS.multiply(np.array([0.02, 0.0, 0.0]))),
                     1, label="gap across the long side"),
     ))
-    diagram = MakeTouchDiagram(MakeStation(scenario), scenario, targets, run_dir=folder / "run")
+    station = MakeStation(scenario)
+    diagram = MakeTouchDiagram(station, scenario, targets, run_dir=folder / "run")
     context = diagram.CreateDefaultContext()
     simulator = Simulator(diagram, context)
     while diagram.GetOutputPort("done").Eval(context)[0] < 1.0 and context.get_time() < 20.0:
         simulator.AdvanceTo(context.get_time() + 0.008)
     log = diagram.GetOutputPort("touch_log").Eval(context)
-    return {r.label: r for r in log.records}
+    reference = station.GetOutputPort("gelsight.reference_image").Eval(
+        station.GetMyContextFromRoot(context))
+    return {r.label: r for r in log.records}, reference
 
 
 @pytest.mark.parametrize("label", ["gap along the long side", "gap across the long side"])
@@ -232,7 +235,7 @@ def test_a_pressed_pad_over_a_wide_gap_latches_on_the_rims(wide_gap_run, label):
     the rims on both sides of an untouched strip the gap's width."""
     from drake_crack.station.gelsight import GELSIGHT
 
-    r = wide_gap_run[label]
+    r = wide_gap_run[0][label]
     assert r.reason == FORCE_THRESHOLD and r.captured
     assert abs(r.surface_offset_m) < 0.0005
     touched = r.height_map > 0
@@ -251,11 +254,12 @@ def test_a_wide_gap_reconstructs_to_both_walls(wide_gap_run, label):
     measured flange pose and the believed mount, with the scenario's mount and arm errors."""
     from drake_crack.station.gelsight import GELSIGHT
 
-    r = wide_gap_run[label]
+    records, reference = wide_gap_run
+    r = records[label]
     info = station_info(load_scenario())
     network_only = TactileSegmentation(wide_gaps=WideGapConfig(enabled=False))
-    assert network_only.segment(r.image).mean() < 0.01
-    mask = TactileSegmentation().segment(r.image)
+    assert network_only.segment(r.image, reference).mean() < 0.01
+    mask = TactileSegmentation().segment(r.image, reference)
     touch = reconstruct_touch(mask, RigidTransform(r.X_WE), info.X_EC_believed,
                               press_force_N=r.press_force_N)
     p_S = np.array([info.X_WS.inverse().multiply(p) for p in touch.outline_W])
