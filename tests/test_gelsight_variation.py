@@ -6,6 +6,7 @@ from dataclasses import replace
 
 import cv2
 import numpy as np
+import torch
 import pytest
 
 from drake_crack.station.gelsight import GELSIGHT
@@ -126,6 +127,33 @@ def test_a_difference_image_model_refuses_a_raw_frame(tmp_path):
     save_weights(build_model(config), bad, tmp_path / "bad.safetensors", "tactile")
     with pytest.raises(WeightsError, match="input must be one of"):
         TactileSegmentation(tmp_path / "bad.safetensors")
+
+
+def test_a_labelled_folder_is_read_against_its_references_by_a_difference_model(tmp_path):
+    """``eval tactile --images``: each image is read against ``references/<stem>.png`` beside
+    the images folder; without one, a one-line error naming the missing file."""
+    import cv2
+
+    from drake_crack.vision.errors import DatasetError
+    from drake_crack.vision.evaluate_folder import evaluate_folder
+    from drake_crack.vision.model import SegmentationModelConfig, build_model, save_weights
+
+    config = SegmentationModelConfig(input="difference", input_scale=0.25)
+    model = build_model(config)
+    torch.nn.init.zeros_(model.segmentation_head[0].weight)
+    with torch.no_grad():
+        model.segmentation_head[0].bias.copy_(torch.tensor([0.0, -5.0]))   # no crack anywhere
+    path = save_weights(model, config, tmp_path / "diff.safetensors", "tactile")
+    for folder in ("images", "masks", "references"):
+        (tmp_path / folder).mkdir()
+    frame = np.full(SHAPE + (3,), 120, np.uint8)
+    cv2.imwrite(str(tmp_path / "images" / "a.png"), frame)
+    cv2.imwrite(str(tmp_path / "masks" / "a.png"), np.zeros(SHAPE, np.uint8))
+    with pytest.raises(DatasetError, match=r"references/a\.png: no reference frame"):
+        evaluate_folder(path, tmp_path / "images", tmp_path / "masks", "tactile")
+    cv2.imwrite(str(tmp_path / "references" / "a.png"), frame)
+    result = evaluate_folder(path, tmp_path / "images", tmp_path / "masks", "tactile")
+    assert result["calibrated"]["precision"] == 1.0
 
 
 @pytest.mark.parametrize("varied", [True, False], ids=["varied", "plain"])

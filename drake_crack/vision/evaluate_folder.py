@@ -21,7 +21,8 @@ from tqdm import tqdm
 
 from drake_crack.errors import writable_folder
 from drake_crack.vision import metrics
-from drake_crack.vision.data import find_pairs, load_sample
+from drake_crack.station.gelsight_variation import difference_image
+from drake_crack.vision.data import find_pairs, load_sample, read_reference
 from drake_crack.vision.errors import DatasetError
 from drake_crack.vision.model import load_network, predict_probability, resolve_precision
 
@@ -61,7 +62,9 @@ def evaluate_folder(weights: str | Path, images_dir: str | Path, masks_dir: str 
                     out_dir: str | Path | None = None, stems: set[str] | None = None,
                     precision: str = "auto") -> dict:
     """Scores ``weights`` (of ``kind``) on the labelled folder pair; with ``out_dir``, writes
-    ``eval_<kind>_folder.json`` and one overlay per image there."""
+    ``eval_<kind>_folder.json`` and one overlay per image there. A model whose card says
+    ``input: difference`` reads each image against its no-contact frame, ``references/<stem>.png``
+    beside the images folder (the layout training reads)."""
     if not tolerance_px >= 0.0:
         raise DatasetError(f"--tolerance-px: must be >= 0, got {tolerance_px}")
     model, config, _ = load_network(weights, kind)
@@ -74,7 +77,9 @@ def evaluate_folder(weights: str | Path, images_dir: str | Path, masks_dir: str 
     per_image = []
     for stem, image_path, mask_path in tqdm(pairs, desc=f"eval {kind} folder", unit="img"):
         sample = load_sample(stem, image_path, mask_path, None)
-        probability = predict_probability(model, sample.rgb, autocast, config.input_scale)
+        rgb = (difference_image(sample.rgb, read_reference(Path(images_dir).parent, stem))
+               if config.input == "difference" else sample.rgb)
+        probability = predict_probability(model, rgb, autocast, config.input_scale)
         near = metrics.within(sample.mask, tolerance_px)
         for i, t in enumerate(candidates):
             counts[i] += metrics.segmentation_counts(probability > t, sample.mask,
