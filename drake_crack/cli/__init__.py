@@ -477,9 +477,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="replace the previous run in --out")
     p.add_argument("--meshcat", action="store_true", help="serve Meshcat on localhost")
     p.add_argument("--tactile-weights", default=None,
-                   help="tactile weights (default: the shipped ones; models/weights/"
-                        "tactile_difference.safetensors reads frames against the GelSight's "
-                        "no-contact reference)")
+                   help="tactile weights (default: the shipped ones, which read frames "
+                        "against the GelSight's no-contact reference; models/weights/"
+                        "tactile_rgb.safetensors reads the raw frame)")
     p.set_defaults(func=_inspect)
 
     p = sub.add_parser("bench", help="inspect default structures × seeds; Tables I–III")
