@@ -132,3 +132,27 @@ def test_ctrl_c_on_ray_cancels_the_rest_and_keeps_the_finished(local_ray, monkey
         run_jobs(slow_square, [(str(x), {"x": x}) for x in range(6)], workers=2)
     assert len(stop.value.results) == 1 and all(r.ok for r in stop.value.results.values())
     assert len(cancelled) == 5
+
+
+def test_a_bench_run_is_kept_only_for_the_same_weights_file_bytes(tmp_path, monkeypatch):
+    """A finished run is resumed when its scenario and tactile weights match — the weights by
+    their bytes: a model replaced at the same path is run again."""
+    import json
+
+    from drake_crack.evaluation import bench
+    from drake_crack.vision.model import weights_digest
+
+    weights = tmp_path / "tactile.safetensors"
+    weights.write_bytes(b"model one")
+    folder = tmp_path / "s01_0"
+    folder.mkdir()
+    kept = {"scenario": "diagrams/sim_default.yaml", "tactile_weights": str(weights),
+            "tactile_weights_sha256": weights_digest(weights), "kept": True}
+    (folder / "metrics.json").write_text(json.dumps(kept))
+    runs = []
+    monkeypatch.setattr(bench, "run_inspection", lambda *a, **k: runs.append(k) or {"new": True})
+    job = lambda: bench.bench_job(None, "diagrams/sim_default.yaml", "s01", 0, "active",
+                                  str(folder), str(weights))
+    assert job() == kept and not runs
+    weights.write_bytes(b"model two")
+    assert job() == {"new": True} and len(runs) == 1

@@ -56,6 +56,7 @@ from drake_crack.tactile.rejection import RejectionParams
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
 from drake_crack.vision import metrics as pixel_metrics
 from drake_crack.vision.labels import camera_labels
+from drake_crack.vision.model import weights_digest
 from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS, VisualCrackSegmenter
 
 METHODS = ("active", "passive", "vision", "aligned-vision", "all")
@@ -291,7 +292,9 @@ def run_inspection(scenario_path: str | None = None, structure: str | None = Non
     out = prepare_run_folder(out_dir, overwrite)
     status = RunStatus(out, method)
     result: dict = {"scenario": str(scenario_path or "diagrams/sim_default.yaml"),
-                    "tactile_weights": str(tactile_weights), "seed": scenario.random_seed, "noise": _noise(scenario), "detection": {},
+                    "tactile_weights": str(tactile_weights),
+                    "tactile_weights_sha256": weights_digest(tactile_weights),
+                    "seed": scenario.random_seed, "noise": _noise(scenario), "detection": {},
                     "edges": {}, "reconstruction": {}, "touches": {},
                     "structure_notes": spec.notes()}
     try:

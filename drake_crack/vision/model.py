@@ -11,6 +11,7 @@ Weights files are safetensors (fp16 storage) whose metadata carries the model co
 file alone rebuilds its model.
 """
 
+import hashlib
 import json
 import threading
 import warnings
@@ -94,6 +95,12 @@ def save_weights(model: torch.nn.Module, config: SegmentationModelConfig, path: 
 
 
 MODEL_INPUTS = ("rgb", "difference")
+
+
+def weights_digest(path: str | Path) -> str:
+    """The SHA-256 of a weights file's bytes: which model a result came from, whatever its path
+    (a file replaced in place keeps its path)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
 def load_weights(path: str | Path, kind: str) -> tuple[torch.nn.Module, SegmentationModelConfig,
