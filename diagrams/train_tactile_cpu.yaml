@@ -1,4 +1,5 @@
-# The CPU default tactile segmenter (about 15 min on two cores).
+# The first tactile segmenter, shipped as models/weights/tactile_rgb.safetensors (the default
+# until issue 22 replaced it; about 15 min on two cores).
 # .venv/bin/drake-crack make-dataset tactile --out data/tactile
 # .venv/bin/drake-crack train tactile --config diagrams/train_tactile_cpu.yaml
 kind: tactile

@@ -14,7 +14,7 @@
 # .venv/bin/drake-crack make-dataset tactile $W $F --out data/tactile_forks
 # .venv/bin/drake-crack make-dataset tactile $W $F --sensor-variation \
 #     --out data/tactile_forks_varied
-# .venv/bin/drake-crack train tactile --config diagrams/train_tactile_fast_tuned.yaml
+# .venv/bin/drake-crack train tactile --config diagrams/train_tactile_fast_forks.yaml
 kind: tactile
 init_weights: models/weights/tactile_fast.safetensors
 model:

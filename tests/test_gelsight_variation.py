@@ -6,8 +6,8 @@ from dataclasses import replace
 
 import cv2
 import numpy as np
-import torch
 import pytest
+import torch
 
 from drake_crack.station.gelsight import GELSIGHT
 from drake_crack.station.gelsight_image import TactileRenderer
@@ -132,8 +132,6 @@ def test_a_difference_image_model_refuses_a_raw_frame(tmp_path):
 def test_a_labelled_folder_is_read_against_its_references_by_a_difference_model(tmp_path):
     """``eval tactile --images``: each image is read against ``references/<stem>.png`` beside
     the images folder; without one, a one-line error naming the missing file."""
-    import cv2
-
     from drake_crack.vision.errors import DatasetError
     from drake_crack.vision.evaluate_folder import evaluate_folder
     from drake_crack.vision.model import SegmentationModelConfig, build_model, save_weights

@@ -154,7 +154,6 @@ def test_validation_scores_images_as_the_segmenter_runs_the_model(tmp_path):
     assert {s.rgb.shape for s in val_set} == {(72, 90, 3)}
 
 
-
 def test_crop_batches_are_reproducible_per_step(tmp_path):
     _tiny_folder(tmp_path)
     samples = load_folder(tmp_path / "images", tmp_path / "masks")

@@ -20,8 +20,8 @@ import numpy as np
 from tqdm import tqdm
 
 from drake_crack.errors import writable_folder
-from drake_crack.vision import metrics
 from drake_crack.station.gelsight_variation import difference_image
+from drake_crack.vision import metrics
 from drake_crack.vision.data import find_pairs, load_sample, read_reference
 from drake_crack.vision.errors import DatasetError
 from drake_crack.vision.model import load_network, predict_probability, resolve_precision
