@@ -452,7 +452,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "wide_gaps; a folder given by --images is always scored on the network "
                         "alone)")
     p.add_argument("--images", default=None, help="a labelled folder's images (PNG/JPG) instead "
-                                                  "of the built-in test set")
+                                                  "of the built-in test set; a tactile model "
+                                                  "reading difference images (the default) "
+                                                  "needs references/<stem>.png beside it")
     p.add_argument("--masks", default=None, help="its masks: same stems, crack where > 0")
     p.add_argument("--stems", default=None, help="with --images: only the stems listed in this "
                                                  "file (e.g. a run's split/<source>_val.txt)")
