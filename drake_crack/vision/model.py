@@ -100,7 +100,10 @@ MODEL_INPUTS = ("rgb", "difference")
 def weights_digest(path: str | Path) -> str:
     """The SHA-256 of a weights file's bytes: which model a result came from, whatever its path
     (a file replaced in place keeps its path)."""
-    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+    path = Path(path)
+    if not path.is_file():
+        raise WeightsError(f"weights file not found: {path}")
+    return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
 def load_weights(path: str | Path, kind: str) -> tuple[torch.nn.Module, SegmentationModelConfig,
