@@ -135,19 +135,23 @@ def test_ctrl_c_on_ray_cancels_the_rest_and_keeps_the_finished(local_ray, monkey
 
 
 def test_a_bench_run_is_kept_only_for_the_same_weights_file_bytes(tmp_path, monkeypatch):
-    """A finished run is resumed when its scenario and tactile weights match — the weights by
-    their bytes: a model replaced at the same path is run again."""
+    """A finished run is resumed when its scenario, tactile weights and the shipped visual
+    weights match — the weights by their bytes: a model replaced at the same path is run
+    again."""
     import json
 
     from drake_crack.evaluation import bench
     from drake_crack.vision.model import weights_digest
 
-    weights = tmp_path / "tactile.safetensors"
+    weights, vision = tmp_path / "tactile.safetensors", tmp_path / "vision.safetensors"
     weights.write_bytes(b"model one")
+    vision.write_bytes(b"vision one")
+    monkeypatch.setattr(bench, "DEFAULT_VISION_WEIGHTS", vision)
     folder = tmp_path / "s01_0"
     folder.mkdir()
     kept = {"scenario": "diagrams/sim_default.yaml", "tactile_weights": str(weights),
-            "tactile_weights_sha256": weights_digest(weights), "kept": True}
+            "tactile_weights_sha256": weights_digest(weights),
+            "vision_weights_sha256": weights_digest(vision), "kept": True}
     (folder / "metrics.json").write_text(json.dumps(kept))
     runs = []
     monkeypatch.setattr(bench, "run_inspection", lambda *a, **k: runs.append(k) or {"new": True})
@@ -156,3 +160,6 @@ def test_a_bench_run_is_kept_only_for_the_same_weights_file_bytes(tmp_path, monk
     assert job() == kept and not runs
     weights.write_bytes(b"model two")
     assert job() == {"new": True} and len(runs) == 1
+    weights.write_bytes(b"model one")
+    vision.write_bytes(b"vision two")
+    assert job() == {"new": True} and len(runs) == 2

@@ -25,6 +25,7 @@ from drake_crack.structures.spec import DEFAULT_NAMES, resolve_spec, spec_files
 from drake_crack.sweep import SweepInterrupted, run_jobs
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
 from drake_crack.vision.model import weights_digest
+from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 
 
 def _mean_sd(values) -> dict:
@@ -146,14 +147,15 @@ def expand_structures(entries) -> list[str]:
 def bench_job(scenario_path: str | None, scenario: str, entry: str, seed: int, method: str,
               folder: str, tactile_weights: str = str(DEFAULT_TACTILE_WEIGHTS)) -> dict:
     """One bench run (a sweep job): its ``metrics.json``. Resumes: a run finished on the same
-    scenario with the same tactile weights (the same file's bytes, ``weights_digest``: a model
-    replaced at its path is another model) is kept; anything else (a run that did not finish)
-    is done again from the start."""
+    scenario with the same tactile weights and the shipped visual weights it had (the same
+    files' bytes, ``weights_digest``: a model replaced at its path is another model) is kept;
+    anything else (a run that did not finish) is done again from the start."""
     metrics_path = Path(folder) / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else None
     if (metrics is None or metrics.get("scenario") != scenario
             or metrics.get("tactile_weights", str(DEFAULT_TACTILE_WEIGHTS)) != tactile_weights
-            or metrics.get("tactile_weights_sha256") != weights_digest(tactile_weights)):
+            or metrics.get("tactile_weights_sha256") != weights_digest(tactile_weights)
+            or metrics.get("vision_weights_sha256") != weights_digest(DEFAULT_VISION_WEIGHTS)):
         metrics = run_inspection(scenario_path, structure=entry, method=method, seed=seed,
                                  out_dir=folder, overwrite=True, tactile_weights=tactile_weights)
     return metrics

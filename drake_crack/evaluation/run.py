@@ -289,12 +289,13 @@ def run_inspection(scenario_path: str | None = None, structure: str | None = Non
         raise InputError(f"method: {method!r} on the real arm is not supported (the passive "
                          f"scan is a simulation baseline); use active")
     spec = resolve_spec(scenario.structure.spec)
-    tactile_digest = weights_digest(tactile_weights)
+    tactile_digest, vision_digest = weights_digest(tactile_weights), weights_digest(vision_weights)
     out = prepare_run_folder(out_dir, overwrite)
     status = RunStatus(out, method)
     result: dict = {"scenario": str(scenario_path or "diagrams/sim_default.yaml"),
                     "tactile_weights": str(tactile_weights),
                     "tactile_weights_sha256": tactile_digest,
+                    "vision_weights_sha256": vision_digest,
                     "seed": scenario.random_seed, "noise": _noise(scenario), "detection": {},
                     "edges": {}, "reconstruction": {}, "touches": {},
                     "structure_notes": spec.notes()}
