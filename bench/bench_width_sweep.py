@@ -25,6 +25,7 @@ import yaml
 
 from drake_crack.evaluation.bench import run_bench
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
+from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 
 PART_M = (0.15, 0.10, 0.012)
 CENTRELINE_M = ((-0.05, -0.012), (-0.015, 0.006), (0.02, -0.004), (0.05, 0.01))
@@ -107,12 +108,14 @@ def main() -> None:
     parser.add_argument("--out", default="runs/bench_width")
     parser.add_argument("--workers", type=int, default=1)
     parser.add_argument("--tactile-weights", default=str(DEFAULT_TACTILE_WEIGHTS))
+    parser.add_argument("--vision-weights", default=str(DEFAULT_VISION_WEIGHTS))
     args = parser.parse_args()
     paths = write_specs(args.widths_mm, Path(args.specs))
     passive = args.widths_mm if args.passive_widths_mm is None else args.passive_widths_mm
     names = tuple(spec_name(w) for w in passive)
     result = run_bench(tuple(str(p) for p in paths.values()), tuple(args.seeds), names,
-                       args.out, workers=args.workers, tactile_weights=args.tactile_weights)
+                       args.out, workers=args.workers, tactile_weights=args.tactile_weights,
+                       vision_weights=args.vision_weights)
     for failure in result["failed"]:
         print(f"failed: {failure['structure']} seed {failure['seed']}: "
               f"{failure['traceback'].strip().splitlines()[-1]}")

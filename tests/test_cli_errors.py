@@ -59,6 +59,9 @@ def test_binary_directory_and_oversized_specs(capsys, files, tmp_path):
                       "--out", tmp_path / "w"], "weights file not found")
     _refused(capsys, ["inspect", "--tactile-weights", files["binary"], "--out", tmp_path / "w2"],
              "not a readable safetensors")
+    _refused(capsys, ["inspect", "--vision-weights", tmp_path / "none.safetensors",
+                      "--out", tmp_path / "w3"], "weights file not found")
+    assert not (tmp_path / "w3").exists() or not any((tmp_path / "w3").iterdir())
 
 
 def test_unbounded_sizes_in_a_spec_are_refused(capsys, tmp_path):
@@ -166,6 +169,8 @@ def test_seeds_and_counts_are_refused_not_changed(capsys, tmp_path):
     assert not (tmp_path / "tw").exists() or not any((tmp_path / "tw").iterdir())
     _refused(capsys, ["bench", "--tactile-weights", tmp_path / "none.safetensors",
                       "--out", tmp_path / "b"], "--tactile-weights:", "is not a file")
+    _refused(capsys, ["bench", "--vision-weights", tmp_path / "none.safetensors",
+                      "--out", tmp_path / "b"], "--vision-weights:", "is not a file")
     assert not (tmp_path / "b").exists() or not any((tmp_path / "b").iterdir())
     assert not (tmp_path / "d" / "images").exists() or not any((tmp_path / "d" /
                                                                  "images").iterdir())

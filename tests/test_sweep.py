@@ -135,9 +135,8 @@ def test_ctrl_c_on_ray_cancels_the_rest_and_keeps_the_finished(local_ray, monkey
 
 
 def test_a_bench_run_is_kept_only_for_the_same_weights_file_bytes(tmp_path, monkeypatch):
-    """A finished run is resumed when its scenario, tactile weights and the shipped visual
-    weights match — the weights by their bytes: a model replaced at the same path is run
-    again."""
+    """A finished run is resumed when its scenario, tactile and visual weights match — the
+    weights by their bytes: a model replaced at the same path is run again."""
     import json
 
     from drake_crack.evaluation import bench
@@ -146,7 +145,6 @@ def test_a_bench_run_is_kept_only_for_the_same_weights_file_bytes(tmp_path, monk
     weights, vision = tmp_path / "tactile.safetensors", tmp_path / "vision.safetensors"
     weights.write_bytes(b"model one")
     vision.write_bytes(b"vision one")
-    monkeypatch.setattr(bench, "DEFAULT_VISION_WEIGHTS", vision)
     folder = tmp_path / "s01_0"
     folder.mkdir()
     kept = {"scenario": "diagrams/sim_default.yaml", "tactile_weights": str(weights),
@@ -156,10 +154,11 @@ def test_a_bench_run_is_kept_only_for_the_same_weights_file_bytes(tmp_path, monk
     runs = []
     monkeypatch.setattr(bench, "run_inspection", lambda *a, **k: runs.append(k) or {"new": True})
     job = lambda: bench.bench_job(None, "diagrams/sim_default.yaml", "s01", 0, "active",
-                                  str(folder), str(weights))
+                                  str(folder), str(weights), str(vision))
     assert job() == kept and not runs
     weights.write_bytes(b"model two")
     assert job() == {"new": True} and len(runs) == 1
     weights.write_bytes(b"model one")
     vision.write_bytes(b"vision two")
     assert job() == {"new": True} and len(runs) == 2
+    assert runs[-1]["vision_weights"] == str(vision)

@@ -202,7 +202,9 @@ def _eval(args) -> int:
 def _inspect(args) -> int:
     from drake_crack.evaluation.run import format_metrics, run_inspection
 
-    weights = {} if args.tactile_weights is None else {"tactile_weights": args.tactile_weights}
+    weights = {f"{kind}_weights": path for kind, path in
+               (("tactile", args.tactile_weights), ("vision", args.vision_weights))
+               if path is not None}
     result = run_inspection(args.scenario, args.structure, args.method, args.seed, args.out,
                             args.meshcat, overwrite=args.overwrite, **weights)
     print(format_metrics(result))
@@ -218,9 +220,13 @@ def _bench(args) -> int:
     from drake_crack.tactile.evaluate import evaluate_tactile
     from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
 
+    from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
+
     weights = args.tactile_weights or DEFAULT_TACTILE_WEIGHTS
-    if not Path(weights).is_file():
-        raise InputError(f"--tactile-weights: {weights} is not a file")
+    vision_weights = args.vision_weights or DEFAULT_VISION_WEIGHTS
+    for option, path in (("--tactile-weights", weights), ("--vision-weights", vision_weights)):
+        if not Path(path).is_file():
+            raise InputError(f"{option}: {path} is not a file")
     tactile = None
     if Path(args.tactile_data, "test").exists():
         from drake_crack.scenario import load_scenario
@@ -230,7 +236,7 @@ def _bench(args) -> int:
             wide_gaps=load_scenario(args.scenario).wide_gaps).items() if k != "per_image"}
     result = run_bench(tuple(args.structures), tuple(args.seeds), tuple(args.passive),
                        args.out, tactile, args.scenario, _workers(args), args.ray_address,
-                       weights)
+                       weights, vision_weights)
     for failure in result["failed"]:
         print(f"bench: {failure['structure']} seed {failure['seed']} failed: "
               f"{failure['traceback'].strip().splitlines()[-1]} (traceback in bench.json)",
@@ -482,6 +488,9 @@ def build_parser() -> argparse.ArgumentParser:
                    help="tactile weights (default: the shipped ones, which read frames "
                         "against the GelSight's no-contact reference; models/weights/"
                         "tactile_rgb.safetensors reads the raw frame)")
+    p.add_argument("--vision-weights", default=None,
+                   help="visual weights (default: the shipped ones; models/weights/"
+                        "vision_wide.safetensors is trained on cracks 0.1–10 mm wide)")
     p.set_defaults(func=_inspect)
 
     p = sub.add_parser("bench", help="inspect default structures × seeds; Tables I–III")
@@ -494,6 +503,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--tactile-data", default="data/tactile")
     p.add_argument("--tactile-weights", default=None,
                    help="tactile weights of every run and of Table I (default: the shipped ones)")
+    p.add_argument("--vision-weights", default=None,
+                   help="visual weights of every run (default: the shipped ones)")
     p.add_argument("--scenario", default=None,
                    help="the scenario of every run (default diagrams/sim_default.yaml; a CB3: "
                         "diagrams/sim_cb3.yaml)")

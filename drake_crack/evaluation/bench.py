@@ -145,19 +145,21 @@ def expand_structures(entries) -> list[str]:
 
 
 def bench_job(scenario_path: str | None, scenario: str, entry: str, seed: int, method: str,
-              folder: str, tactile_weights: str = str(DEFAULT_TACTILE_WEIGHTS)) -> dict:
+              folder: str, tactile_weights: str = str(DEFAULT_TACTILE_WEIGHTS),
+              vision_weights: str = str(DEFAULT_VISION_WEIGHTS)) -> dict:
     """One bench run (a sweep job): its ``metrics.json``. Resumes: a run finished on the same
-    scenario with the same tactile weights and the shipped visual weights it had (the same
-    files' bytes, ``weights_digest``: a model replaced at its path is another model) is kept;
-    anything else (a run that did not finish) is done again from the start."""
+    scenario with the same tactile and visual weights (the same files' bytes, ``weights_digest``:
+    a model replaced at its path is another model) is kept; anything else (a run that did not
+    finish) is done again from the start."""
     metrics_path = Path(folder) / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else None
     if (metrics is None or metrics.get("scenario") != scenario
             or metrics.get("tactile_weights", str(DEFAULT_TACTILE_WEIGHTS)) != tactile_weights
             or metrics.get("tactile_weights_sha256") != weights_digest(tactile_weights)
-            or metrics.get("vision_weights_sha256") != weights_digest(DEFAULT_VISION_WEIGHTS)):
+            or metrics.get("vision_weights_sha256") != weights_digest(vision_weights)):
         metrics = run_inspection(scenario_path, structure=entry, method=method, seed=seed,
-                                 out_dir=folder, overwrite=True, tactile_weights=tactile_weights)
+                                 out_dir=folder, overwrite=True, tactile_weights=tactile_weights,
+                                 vision_weights=vision_weights)
     return metrics
 
 
@@ -165,7 +167,8 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
               out_dir: str | Path = "runs/bench", tactile_eval: dict | None = None,
               scenario_path: str | None = None, workers: int = 1,
               ray_address: str | None = None,
-              tactile_weights: str | Path = DEFAULT_TACTILE_WEIGHTS) -> dict:
+              tactile_weights: str | Path = DEFAULT_TACTILE_WEIGHTS,
+              vision_weights: str | Path = DEFAULT_VISION_WEIGHTS) -> dict:
     """Every structure × seed as a sweep job (``drake_crack.sweep``: in this process, or on Ray
     with ``workers`` / ``ray_address``), then the tables over the runs that finished; a run
     that failed is in ``failed`` with its traceback. Ctrl-C writes what finished and stops."""
@@ -191,7 +194,7 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
             planned.append((f"{name}_{seed}", {
                 "scenario_path": scenario_path, "scenario": str(scenario), "entry": entry,
                 "seed": seed, "method": method, "folder": str(out / f"{name}_{seed}"),
-                "tactile_weights": str(tactile_weights)},
+                "tactile_weights": str(tactile_weights), "vision_weights": str(vision_weights)},
                 {"structure": name, "seed": seed, "method": method,
                  "with_fakes": specs[entry].has_fakes}))
     interrupted = False
@@ -207,6 +210,7 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
               if key in results and not results[key].ok]
     result = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
               "scenario": str(scenario), "tactile_weights": str(tactile_weights),
+              "vision_weights": str(vision_weights),
               "workers": workers, "ray_address": ray_address,
               "wall_s": round(time.perf_counter() - started, 1),
               "structures": [specs[e].name for e in structures], "seeds": list(seeds),

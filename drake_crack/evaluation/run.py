@@ -293,7 +293,7 @@ def run_inspection(scenario_path: str | None = None, structure: str | None = Non
     out = prepare_run_folder(out_dir, overwrite)
     status = RunStatus(out, method)
     result: dict = {"scenario": str(scenario_path or "diagrams/sim_default.yaml"),
-                    "tactile_weights": str(tactile_weights),
+                    "tactile_weights": str(tactile_weights), "vision_weights": str(vision_weights),
                     "tactile_weights_sha256": tactile_digest,
                     "vision_weights_sha256": vision_digest,
                     "seed": scenario.random_seed, "noise": _noise(scenario), "detection": {},
