@@ -224,3 +224,24 @@ def test_eval_tactile_renders_its_missing_held_out_set(tmp_path, capsys):
     with pytest.raises(DatasetError, match=r"--data .*tactile/test: holds images/.*e\.g\. "):
         evaluate_tactile(data_dir=tmp_path / "tactile" / "test", out_dir=None, dataset=small)
     assert not (tmp_path / "tactile" / "test" / "test").exists()
+
+
+def test_every_shipped_model_card_states_its_files_thresholds():
+    """A card's output row names the mask thresholds stored in its weights file (a file
+    calibrated again without its card, or the other way round, fails here)."""
+    import re
+    from pathlib import Path
+
+    from drake_crack.vision.model import load_weights
+
+    weights = sorted(Path("models/weights").glob("*.safetensors"))
+    assert len(weights) >= 7
+    for path in weights:
+        card = path.with_suffix(".md").read_text()
+        row = next(line for line in card.splitlines() if line.startswith("| output |"))
+        stated = [float(x) for x in re.findall(r">\s*\**([0-9]+\.[0-9]+)", row)]
+        kind = "tactile" if path.name.startswith("tactile") else "vision"
+        _, config, _ = load_weights(path, kind)
+        stored = [config.threshold] + ([config.rendered_threshold]
+                                       if config.rendered_threshold is not None else [])
+        assert stated == pytest.approx(stored), path.name
