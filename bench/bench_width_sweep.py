@@ -3,7 +3,7 @@
 
     .venv/bin/python bench/bench_width_sweep.py [--widths-mm 0.2 0.5 1 2 3 5 8]
         [--seeds 0 1 2] [--specs runs/width_specs] [--out runs/bench_width] [--workers 2]
-        [--tactile-weights PATH] [--passive-widths-mm W ...]
+        [--tactile-weights PATH] [--vision-weights PATH] [--passive-widths-mm W ...]
 
 Writes one spec per width (``width_<w>mm.yaml``: a 100 mm crack of constant width with two
 bends, on a 150 × 100 × 12 mm part, no painted fakes; depth twice the width, at least 6 mm,

@@ -230,11 +230,11 @@ def test_every_shipped_model_card_states_its_files_thresholds():
     """A card's output row names the mask thresholds stored in its weights file (a file
     calibrated again without its card, or the other way round, fails here)."""
     import re
-    from pathlib import Path
 
+    from drake_crack.paths import MODELS_DIR
     from drake_crack.vision.model import load_weights
 
-    weights = sorted(Path("models/weights").glob("*.safetensors"))
+    weights = sorted((MODELS_DIR / "weights").glob("*.safetensors"))
     assert len(weights) >= 7
     for path in weights:
         card = path.with_suffix(".md").read_text()

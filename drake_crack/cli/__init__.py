@@ -219,7 +219,6 @@ def _bench(args) -> int:
     from drake_crack.evaluation.bench import markdown_tables, run_bench
     from drake_crack.tactile.evaluate import evaluate_tactile
     from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
-
     from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
 
     weights = args.tactile_weights or DEFAULT_TACTILE_WEIGHTS

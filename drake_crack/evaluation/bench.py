@@ -210,7 +210,9 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
               if key in results and not results[key].ok]
     result = {"machine": f"{platform.machine()} {platform.processor() or ''}".strip(),
               "scenario": str(scenario), "tactile_weights": str(tactile_weights),
+              "tactile_weights_sha256": weights_digest(tactile_weights),
               "vision_weights": str(vision_weights),
+              "vision_weights_sha256": weights_digest(vision_weights),
               "workers": workers, "ray_address": ray_address,
               "wall_s": round(time.perf_counter() - started, 1),
               "structures": [specs[e].name for e in structures], "seeds": list(seeds),
