@@ -154,7 +154,6 @@ def bench_job(scenario_path: str | None, scenario: str, entry: str, seed: int, m
     metrics_path = Path(folder) / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else None
     if (metrics is None or metrics.get("scenario") != scenario
-            or metrics.get("tactile_weights", str(DEFAULT_TACTILE_WEIGHTS)) != tactile_weights
             or metrics.get("tactile_weights_sha256") != weights_digest(tactile_weights)
             or metrics.get("vision_weights_sha256") != weights_digest(vision_weights)):
         metrics = run_inspection(scenario_path, structure=entry, method=method, seed=seed,
