@@ -3,9 +3,10 @@
 A region (a boolean mask: the visual network's in the camera image, the tactile network's in a
 GelSight frame) is reconstructed as its *outline* — the crack pixels next to a non-crack pixel,
 which the paper's Table III measures against the true outline — and its *centreline*, the
-Zhang–Suen skeleton, which with the outline is what coverage is measured on. Each method lifts
-these pixels to the world its own way (the tactile pinhole model, the depth image, the surface
-plane); the pixels are the same function's. Pure functions of pixel arrays.
+Zhang–Suen skeleton carried to the view's border (``region_centreline``), which with the
+outline is what coverage is measured on. Each method lifts these pixels to the world its own
+way (the tactile pinhole model, the depth image, the surface plane); the pixels are the same
+function's. Pure functions of pixel arrays.
 """
 
 from __future__ import annotations
@@ -31,13 +32,32 @@ def region_outline(mask: np.ndarray) -> np.ndarray:
     return mask.astype(bool) & ~inner.astype(bool)
 
 
+def region_centreline(mask: np.ndarray) -> np.ndarray:
+    """The Zhang–Suen skeleton (bool) of the mask carried on past the view's border — its border
+    pixels repeated outwards by the widest crack's half-width — and cut back to the view. Where
+    the border cuts a crack the crack goes on past it (as for ``region_outline``): its centreline
+    runs straight to the border instead of forking into spurs to the cut's two corners, whose
+    pixels would measure widths of a few pixels (the 6 mm gap of ``tests/test_touch.py`` pressed
+    across the view, a scratch measurement: 459 skeleton pixels, median width 0.92 of the gap's,
+    against 480 and 1.00). A crack running along the border, cut lengthwise, is carried past it
+    too, so its centreline moves towards the border as its width is measured (twice the
+    distance to the wall in view: ``tactile.reconstruction``)."""
+    mask = np.asarray(mask, bool)
+    if not mask.any():
+        return np.zeros_like(mask)
+    inside = cv2.distanceTransform(np.pad(mask, 1).astype(np.uint8), cv2.DIST_L2, 5)
+    reach = min(int(np.ceil(inside.max())), min(mask.shape) // 2)
+    h, w = mask.shape
+    return thin(np.pad(mask, reach, mode="edge"))[reach:reach + h, reach:reach + w]
+
+
 @dataclass(frozen=True)
 class RegionPixels:
     outline_rc: np.ndarray          # (N, 2) int (row, col): ``region_outline``
-    centreline_rc: np.ndarray       # (M, 2) int (row, col): the skeleton
+    centreline_rc: np.ndarray       # (M, 2) int (row, col): ``region_centreline``
 
 
 def region_pixels(mask: np.ndarray) -> RegionPixels:
     """The outline and centreline pixels of a crack mask."""
     mask = np.asarray(mask, bool)
-    return RegionPixels(np.argwhere(region_outline(mask)), np.argwhere(thin(mask)))
+    return RegionPixels(np.argwhere(region_outline(mask)), np.argwhere(region_centreline(mask)))

@@ -536,22 +536,18 @@ class CracksConfig:
 
 @dataclass
 class WideGapConfig:
-    """Gaps wider than the tactile network sees, found in a tactile frame as the strip between
-    two straight rims whose gel falls towards each other (``drake_crack.tactile.wide_gap``).
+    """Gaps wider than the tactile network sees, found in a tactile frame as flat gel the gel
+    falls into from walls on opposite sides (``drake_crack.tactile.wide_gap``).
 
-    A pair of rims is a gap when both run straight across the view (rim pixels — departing from
-    the frame's blur by ``min_deviation`` 8-bit levels over the channels — along ``min_span`` of
-    each line in view, with Hough votes of ``min_votes_fraction`` of the view's short side),
-    within ``parallel_deg`` of each other, at least ``min_width_mm`` apart on the gel (the
-    network is trained on 0.5–3 mm and finds nothing above 3 mm), with no other wall between
-    them. ``enabled: false`` leaves the network's mask alone."""
+    The rims — pixels departing from the frame's blur by ``min_deviation`` 8-bit levels over the
+    channels — cut the flat gel into regions; one is a gap when the gel falls into it along its
+    rims, from opposite sides, and it is at least ``min_width_mm`` wide on the gel with its walls
+    (the network is trained on 0.5–3 mm and finds nothing above 3 mm). ``enabled: false`` leaves
+    the network's mask alone."""
 
     enabled: bool = True
     min_width_mm: float = 3.0
-    parallel_deg: float = 10.0
-    min_span: float = 0.8
     min_deviation: float = 12.0
-    min_votes_fraction: float = 0.5
 
 
 PLANT_TIME_STEP_S = 0.008
@@ -801,11 +797,7 @@ def _check_wide_gaps(w: "WideGapConfig") -> None:
     if not isinstance(w.enabled, bool):
         raise ScenarioError(f"wide_gaps.enabled: must be true or false, got {w.enabled!r}")
     _at_least(w.min_width_mm, "wide_gaps.min_width_mm", 0.0)
-    _within(w.parallel_deg, "wide_gaps.parallel_deg", 0.0, 45.0)
-    _within(w.min_span, "wide_gaps.min_span", 0.0, 1.0)
     _at_least(w.min_deviation, "wide_gaps.min_deviation", 0.0)
-    _within(w.min_votes_fraction, "wide_gaps.min_votes_fraction", 0.0, 1.0)
-    _at_least(w.min_votes_fraction, "wide_gaps.min_votes_fraction", 0.0)
 
 
 def validate(scenario: Scenario) -> Scenario:

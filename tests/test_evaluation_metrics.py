@@ -231,3 +231,24 @@ def test_a_hairline_narrower_than_a_camera_pixel_is_labelled_as_a_connected_line
     outline_only = polygon_mask([p for r in gt["real_cracks"] for p in r["outline_m"]], X_CS,
                                 info.camera_K, shape)
     assert outline_only.sum() < 0.5 * labels.real.sum()
+
+
+def test_a_crack_crossing_the_views_border_has_its_centreline_run_on_to_the_border():
+    """A 275 px strip crossing a 640×480 view from top to bottom, its edges a little ragged (as a
+    mask's are): the centreline is one pixel per row, down the strip's middle, not forked into
+    spurs to the four corners where the border cuts it; a crack inside the view is thinned as
+    before."""
+    from drake_crack.regions import region_centreline
+    from drake_crack.skeleton import thin
+
+    mask = np.zeros((480, 640), bool)
+    mask[:, 182:457] = True
+    mask[::37, 457] = True
+    centreline = region_centreline(mask)
+    rows, cols = np.nonzero(centreline)
+    assert len(rows) == 480 and len(np.unique(rows)) == 480
+    assert np.all(np.abs(cols - 319) <= 2)
+    assert thin(mask).sum() != 480                      # plain thinning forks at the border
+    inside = np.zeros((480, 640), bool)
+    inside[100:380, 200:240] = True
+    np.testing.assert_array_equal(region_centreline(inside), thin(inside))

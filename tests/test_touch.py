@@ -14,7 +14,7 @@ from drake_crack.motion.ik import UNREACHABLE
 from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
 from drake_crack.motion.sequencer import TouchTarget, TouchTargets
 from drake_crack.motion.touch_log import load_touches
-from drake_crack.scenario import WideGapConfig, load_scenario
+from drake_crack.scenario import PoseErrorConfig, WideGapConfig, load_scenario
 from drake_crack.station.info import station_info
 from drake_crack.station.station import MakeStation
 from drake_crack.tactile.reconstruction import reconstruct_touch
@@ -198,17 +198,28 @@ WIDE_GAP = {
 }
 
 
-@pytest.fixture(scope="module")
-def wide_gap_run(tmp_path_factory):
+def _wide_gap_scenario(spec_path: Path, calibration_errors: bool):
+    """The default scenario on the wide gap's part; without ``calibration_errors`` the GelSight
+    mount is known exactly and the arm repeats exactly."""
+    scenario = load_scenario()
+    scenario.structure.spec = str(spec_path)
+    if not calibration_errors:
+        scenario.gelsight.mount_error = PoseErrorConfig(translation_m=0.0, rotation_deg=0.0)
+        scenario.arm.repeatability_m = 0.0
+    return scenario
+
+
+@pytest.fixture(scope="module", params=[True, False], ids=["calibration errors", "calibrated"])
+def wide_gap_run(tmp_path_factory, request):
     """Presses centred on a 6 mm gap cut through a part (issue 25), the gap along the view's
-    long side and across it: the touches by label, and the GelSight's no-contact frame."""
+    long side and across it, with the scenario's mount and arm errors and without: the touches
+    by label, the GelSight's no-contact frame, the scenario and whether it has the errors."""
     import yaml
 
     folder = tmp_path_factory.mktemp("wide_gap")
     spec_path = folder / "wide_gap.yaml"
     spec_path.write_text(yaml.safe_dump(WIDE_GAP))
-    scenario = load_scenario()
-    scenario.structure.spec = str(spec_path)
+    scenario = _wide_gap_scenario(spec_path, request.param)
     info = station_info(scenario)
     across = RotationMatrix.MakeZRotation(np.pi / 2)
     targets = TouchTargets(True, (
@@ -225,7 +236,7 @@ def wide_gap_run(tmp_path_factory):
     log = diagram.GetOutputPort("touch_log").Eval(context)
     reference = station.GetOutputPort("gelsight.reference_image").Eval(
         station.GetMyContextFromRoot(context))
-    return {r.label: r for r in log.records}, reference
+    return {r.label: r for r in log.records}, reference, scenario, request.param
 
 
 @pytest.mark.parametrize("label", ["gap along the long side", "gap across the long side"])
@@ -248,15 +259,18 @@ def test_a_pressed_pad_over_a_wide_gap_latches_on_the_rims(wide_gap_run, label):
 
 @pytest.mark.parametrize("label", ["gap along the long side", "gap across the long side"])
 def test_a_wide_gap_reconstructs_to_both_walls(wide_gap_run, label):
-    """The network finds nothing in a 6 mm gap (its training widths end at 3 mm); the strip
-    between the rims (``tactile.wide_gap``) reconstructs to both walls, each within 0.2 mm of
-    the true one along the whole view, and a width within 0.2 mm of 6 mm — through the touch's
-    measured flange pose and the believed mount, with the scenario's mount and arm errors."""
+    """The network finds nothing in a 6 mm gap (its training widths end at 3 mm); the gap found
+    between the rims (``tactile.wide_gap``) reconstructs to both walls along the whole view and
+    a width within 0.2 mm of 6 mm, through the touch's measured flange pose and the believed
+    mount. Calibrated, each wall lies within 0.2 mm of the true one (the finder's own error is
+    0.03–0.05 mm); with the scenario's mount (0.1 mm, 0.1°) and arm (±0.1 mm) errors the view
+    moves as a whole by up to their sum, 0.3 mm at the gel, and each wall lies within that and
+    the 0.2 mm (the errors' draw here moves it 0.17 mm)."""
     from drake_crack.station.gelsight import GELSIGHT
 
-    records, reference = wide_gap_run
+    records, reference, scenario, calibration_errors = wide_gap_run
     r = records[label]
-    info = station_info(load_scenario())
+    info = station_info(scenario)
     network_only = TactileSegmentation(wide_gaps=WideGapConfig(enabled=False))
     assert network_only.segment(r.image, reference).mean() < 0.01
     mask = TactileSegmentation().segment(r.image, reference)
@@ -264,9 +278,12 @@ def test_a_wide_gap_reconstructs_to_both_walls(wide_gap_run, label):
                               press_force_N=r.press_force_N)
     p_S = np.array([info.X_WS.inverse().multiply(p) for p in touch.outline_W])
     half_width_m = WIDE_GAP["cracks"][0]["width"] / 2
-    assert np.all(np.abs(np.abs(p_S[:, 1]) - half_width_m) < 0.0002)
+    tolerance_m = 0.0005 if calibration_errors else 0.0002
+    assert np.all(np.abs(np.abs(p_S[:, 1]) - half_width_m) < tolerance_m)
     view_along_m = GELSIGHT.view_height_m if label.endswith("across the long side") else \
         GELSIGHT.view_width_m
-    for wall in (p_S[p_S[:, 1] > 0], p_S[p_S[:, 1] < 0]):
+    walls = (p_S[p_S[:, 1] > 0], p_S[p_S[:, 1] < 0])
+    for wall in walls:
         assert np.ptp(wall[:, 0]) > 0.9 * view_along_m
+    assert abs(np.median(walls[0][:, 1]) - np.median(walls[1][:, 1]) - 2 * half_width_m) < 0.0002
     assert abs(np.median(touch.width_m) - 2 * half_width_m) < 0.0002

@@ -1,4 +1,5 @@
-"""Gaps wider than the tactile network sees, found as the strip between two rims (issue 25)."""
+"""Gaps wider than the tactile network sees, found as flat gel the gel falls into from walls on
+opposite sides (issue 25)."""
 
 import numpy as np
 import pytest
@@ -6,21 +7,32 @@ import pytest
 from drake_crack.scenario import ScenarioError, WideGapConfig, load_scenario
 from drake_crack.station.gelsight import GELSIGHT, webcam_K
 from drake_crack.station.gelsight_image import TactileRenderer
+from drake_crack.station.gelsight_variation import (SensorVariationConfig, difference_image,
+                                                    draw_frame, draw_unit, reference_frame,
+                                                    render_varied)
 from drake_crack.tactile.rims import rims_of_lines, same_line
-from drake_crack.tactile.wide_gap import find_walls, wide_gap_mask, with_wide_gaps
+from drake_crack.tactile.wide_gap import wide_gap_mask, with_wide_gaps
 
 PRESS_M = 0.0003                      # a 5–8 N press indents the gel about this much
 RENDERER = TactileRenderer()
 
 
+def _x_m() -> np.ndarray:
+    """Each column's gel-plane x (m) from the optical centre."""
+    K = webcam_K()
+    return (np.arange(GELSIGHT.image_width_px) - K[0, 2]) / K[0, 0] * GELSIGHT.Z_c_m
+
+
+def _y_m() -> np.ndarray:
+    """Each row's gel-plane y (m) from the optical centre."""
+    K = webcam_K()
+    return (np.arange(GELSIGHT.image_height_px) - K[1, 2]) / K[1, 1] * GELSIGHT.Z_c_m
+
+
 def _across_m(angle_rad: float) -> np.ndarray:
     """Each pixel's gel-plane distance (m) from the line through the optical centre at
     ``angle_rad`` to the image's columns."""
-    K = webcam_K()
-    v, u = np.mgrid[0:GELSIGHT.image_height_px, 0:GELSIGHT.image_width_px]
-    x = (u - K[0, 2]) / K[0, 0] * GELSIGHT.Z_c_m
-    y = (v - K[1, 2]) / K[1, 1] * GELSIGHT.Z_c_m
-    return -np.sin(angle_rad) * x + np.cos(angle_rad) * y
+    return -np.sin(angle_rad) * _x_m()[None, :] + np.cos(angle_rad) * _y_m()[:, None]
 
 
 def _frame(untouched: np.ndarray, seed: int = 0) -> np.ndarray:
@@ -35,56 +47,71 @@ def _strip(offset_m: float, width_m: float, angle_rad: float) -> np.ndarray:
 
 @pytest.mark.parametrize("width_mm, angle_deg, offset_mm",
                          [(4.0, 0.0, 0.0), (6.0, 8.0, -0.5), (8.0, 90.0, 1.0), (6.0, 135.0, 0.0)])
-def test_a_wide_gaps_strip_lies_between_its_walls(width_mm, angle_deg, offset_mm):
-    """The strip found is the gap: IoU with the untouched gel over 0.95, and each wall (the
-    strip's edge along any line across it) within 0.2 mm of the gap's."""
+def test_a_wide_gap_found_lies_between_its_walls(width_mm, angle_deg, offset_mm):
+    """The gap found is the gap: IoU with the untouched gel over 0.95, and each wall (the
+    mask's edge along any line across it) within 0.2 mm of the gap's."""
     gap = _strip(offset_mm * 1e-3, width_mm * 1e-3, np.radians(angle_deg))
     found = wide_gap_mask(_frame(gap, seed=int(width_mm)), WideGapConfig())
-    assert (found & gap).sum() / (found | gap).sum() > 0.95
+    assert _iou(found, gap) > 0.95
     across_m = _across_m(np.radians(angle_deg)) - offset_mm * 1e-3
-    # Where the strip is found across the gap, gel-plane metres from the gap's centreline.
+    # Where the gap is found across it, gel-plane metres from the gap's centreline.
     # (The picture is magnified by the press, Z_c / (Z_c − δ) = 1.5 %: up to 0.06 mm at a wall.)
     assert abs(across_m[found].min() + width_mm * 1e-3 / 2) < 0.0002
     assert abs(across_m[found].max() - width_mm * 1e-3 / 2) < 0.0002
 
 
-def test_a_gap_the_network_sees_a_part_edge_and_a_flat_press_give_no_strip():
-    """Each is seen as what it is — two walls 2 mm apart (under ``min_width_mm``), one wall, none
-    — and none bounds a strip."""
-    config = WideGapConfig()
+def _iou(found: np.ndarray, truth: np.ndarray) -> float:
+    return float((found & truth).sum() / (found | truth).sum())
+
+
+def _part_edges() -> list[np.ndarray]:
+    """Untouched gel that is not a gap: the pad over the part's edge, over its corner, and over
+    an 8 mm gap whose far wall lies off the view (one wall in view: the same picture)."""
+    across_m = _across_m(0.0)
+    return [across_m > 0.002, (across_m > 0.0015) | (_x_m()[None, :] > 0.002),
+            (across_m > -0.001) & (across_m < 0.009)]
+
+
+def test_a_gap_the_network_sees_a_part_edge_and_a_flat_press_give_no_gap():
+    """Each is seen as what it is — two walls 2 mm apart (under ``min_width_mm``), flat gel the
+    gel falls into from one side only (a part's edge or corner, a gap with one wall in view), no
+    wall — and none is taken for a wide gap."""
     narrow = _strip(0.0, 0.002, 0.2)
-    edge = _across_m(0.0) > 0.002                                  # the pad hangs over an edge
-    for untouched, walls in ((narrow, 2), (edge, 0), (np.zeros_like(edge), 0)):
-        frame = _frame(untouched)
-        assert len(find_walls(frame, config)) == walls
-        assert not wide_gap_mask(frame, config).any()
+    for untouched in (narrow, *_part_edges(), np.zeros_like(narrow)):
+        assert not wide_gap_mask(_frame(untouched), WideGapConfig()).any()
 
 
 def test_the_ridge_between_two_cracks_and_a_raised_strip_are_not_a_gap():
-    """Walls whose gel falls away from each other, or with another wall between them, bound
-    part, not a gap: two 1.5 mm cracks 6 mm apart (the ridge between them is pressed: four
-    walls), and a pressed 5 mm ridge with the gel untouched on both sides (two walls)."""
+    """Flat gel the gel rises into is pressed part, not a gap: the ridge between two 1.5 mm
+    cracks 6 mm apart, and a pressed 5 mm ridge with the gel untouched on both sides (each side
+    falls from one wall only)."""
     two_cracks = _strip(-0.003, 0.0015, 0.1) | _strip(0.003, 0.0015, 0.1)
     ridge = ~_strip(0.0, 0.005, 0.1)
-    for untouched, walls in ((two_cracks, 4), (ridge, 2)):
-        frame = _frame(untouched)
-        assert len(find_walls(frame, WideGapConfig())) == walls
-        assert not wide_gap_mask(frame, WideGapConfig()).any()
+    for untouched in (two_cracks, ridge):
+        assert not wide_gap_mask(_frame(untouched), WideGapConfig()).any()
 
 
-def test_a_gap_whose_walls_bend_within_the_view_is_left_to_the_network():
-    """A 5 mm gap whose centreline bows 0.5 mm within the view: its walls are not straight
-    lines (``STRAIGHT_PX``; a strip between lines would leave them by ±0.25 mm), while one
-    bowing 0.2 mm is still found."""
-    K = webcam_K()
-    x_m = (np.arange(GELSIGHT.image_width_px) - K[0, 2]) / K[0, 0] * GELSIGHT.Z_c_m
-    for bow_m, found in ((0.0005, False), (0.0002, True)):
-        centre_m = bow_m * np.cos(np.pi * x_m / GELSIGHT.view_width_m)
-        bent = np.abs(_across_m(0.0) - centre_m[None, :]) <= 0.0025
-        assert wide_gap_mask(_frame(bent), WideGapConfig()).any() == found
+def _bent(bow_m: float) -> np.ndarray:
+    """A 5 mm gap whose centreline bows by ``bow_m`` within the view."""
+    centre_m = bow_m * np.cos(np.pi * _x_m() / GELSIGHT.view_width_m)
+    return np.abs(_across_m(0.0) - centre_m[None, :]) <= 0.0025
 
 
-def test_the_strip_is_reproducible_and_can_be_switched_off():
+def _kinked(angle_deg: float) -> np.ndarray:
+    """A 5 mm gap turning by ``angle_deg`` at the view's centre."""
+    x_m = _x_m()[None, :]
+    return (((np.abs(_across_m(0.0)) <= 0.0025) & (x_m <= 0))
+            | ((np.abs(_across_m(np.radians(angle_deg))) <= 0.0025) & (x_m >= 0)))
+
+
+def test_a_gap_that_bends_or_turns_within_the_view_is_found_whole():
+    """Its walls are not straight lines — bowing 0.5 and 2 mm across the view, turning 40° in
+    its middle — and the gap found follows them (IoU over 0.95)."""
+    for gap in (_bent(0.0005), _bent(0.002), _kinked(40.0)):
+        assert _iou(wide_gap_mask(_frame(gap), WideGapConfig()), gap) > 0.95
+
+
+def test_the_gap_is_reproducible_and_can_be_switched_off():
     frame = _frame(_strip(0.0, 0.006, 0.0))
     assert wide_gap_mask(frame, WideGapConfig()).any()
     np.testing.assert_array_equal(wide_gap_mask(frame, WideGapConfig()),
@@ -107,42 +134,79 @@ def test_the_photometric_model_gives_the_colour_of_a_gentle_slope():
 
 
 def test_wide_gap_settings_are_validated():
-    with pytest.raises(ScenarioError, match="wide_gaps.min_span"):
-        load_scenario(data="wide_gaps: {min_span: 1.5}")
+    with pytest.raises(ScenarioError, match="wide_gaps.min_width_mm"):
+        load_scenario(data="wide_gaps: {min_width_mm: -1.0}")
     with pytest.raises(ScenarioError, match="wide_gaps.enabled"):
         load_scenario(data="wide_gaps: {enabled: 3}")
     assert load_scenario(data="wide_gaps: {min_width_mm: 4.0}").wide_gaps.min_width_mm == 4.0
 
 
-def test_a_strip_ends_where_its_gap_ends():
-    """A 5 mm gap ending 5 mm right of the view's centre (its walls span 86 % of the view):
-    found, and the strip stops within a stretch (0.7 mm) of the gap's end instead of running on
-    to the view's border."""
-    K = webcam_K()
-    x_m = (np.arange(GELSIGHT.image_width_px) - K[0, 2]) / K[0, 0] * GELSIGHT.Z_c_m
-    end_m = 0.005
-    gap = _strip(0.0, 0.005, 0.0) & (x_m[None, :] <= end_m)
-    found = wide_gap_mask(_frame(gap), WideGapConfig())
-    assert (found & gap).sum() / gap.sum() > 0.95
-    columns = np.nonzero(found.any(axis=0))[0]
-    assert abs(x_m[columns.max()] - end_m) < 0.0008
+def test_a_gap_ends_where_it_ends_in_the_view():
+    """5 mm gaps ending in the view — in a round cap 4.5 and 1.5 mm right of its centre, square
+    5 mm right and 1 mm left of it: found (IoU over 0.95), and the gap found stops within 0.2 mm
+    of the gap's end instead of running on to the view's border."""
+    x_m = _x_m()[None, :]
+    across_m = _across_m(0.0)
+    within = np.abs(across_m) <= 0.0025
+    for tip_m, round_cap in ((0.0045, True), (0.0015, True), (0.005, False), (-0.001, False)):
+        if round_cap:
+            gap = within & ((x_m <= tip_m - 0.0025)
+                            | (np.hypot(x_m - (tip_m - 0.0025), across_m) <= 0.0025))
+        else:
+            gap = within & (x_m <= tip_m)
+        found = wide_gap_mask(_frame(gap), WideGapConfig())
+        assert _iou(found, gap) > 0.95
+        columns = np.nonzero(found.any(axis=0))[0]
+        assert abs(x_m[0, columns.max()] - tip_m) < 0.0002
 
 
-def test_the_strip_replaces_the_networks_marks_along_it_and_keeps_the_rest():
-    """A strip the network missed replaces its marks along the strip's walls (the rims read as
-    crack edges) and keeps its marks elsewhere; a strip the network covers leaves its mask as
-    it is; no strip, no change."""
-    strip = np.zeros((100, 200), bool)
-    strip[40:60, :] = True
-    rims = np.zeros_like(strip)
+def test_a_real_sensors_variations_are_read_against_its_reference_frame():
+    """Sensors with printed marker dots and wear, LEDs moved, exposure, white balance and JPEG
+    (``station.gelsight_variation``, every variation on): against each unit's no-contact
+    reference frame, a straight 6 mm gap and one bowing 1 mm are found (IoU over 0.9 on the
+    median unit, over 0.75 on every one of 6), and a part's edge and a ridge give no gap, read
+    against the reference or not (without it the gaps themselves are mostly missed: the
+    module's docstring)."""
+    config = SensorVariationConfig(marker_share=1.0, wear_share=1.0)
+    scores = []
+    for seed in range(6):
+        rng = np.random.default_rng(seed)
+        unit, frame = draw_unit(config, rng), draw_frame(config, rng)
+        renderer = TactileRenderer(unit.render)
+        reference = reference_frame(renderer, unit, frame, np.random.default_rng(100 + seed))
+
+        def found(untouched: np.ndarray, against_reference: bool = True) -> np.ndarray:
+            height_m = np.where(untouched, 0.0, PRESS_M).astype(np.float32)
+            image = render_varied(renderer, unit, frame, height_m, np.random.default_rng(seed))
+            if against_reference:
+                image = difference_image(image, reference)
+            return wide_gap_mask(image, WideGapConfig())
+
+        for gap in (_strip(0.0, 0.006, 0.3), _bent(0.001)):
+            scores.append(_iou(found(gap), gap))
+        for untouched in (_part_edges()[0], ~_strip(0.0, 0.005, 0.1)):
+            assert not found(untouched).any()
+            assert not found(untouched, against_reference=False).any()
+    assert np.median(scores) > 0.9 and min(scores) > 0.75
+
+
+def test_a_gap_replaces_the_networks_marks_along_it_or_fills_the_holes_it_left():
+    """A gap the network missed replaces its marks along the gap's walls (the rims read as crack
+    edges); one it marked, a little wide and with a hole where it left flat gel open, fills the
+    hole and keeps the network's edges; its marks elsewhere stay; no gap, no change."""
+    gap = np.zeros((100, 200), bool)
+    gap[40:60, :] = True
+    rims = np.zeros_like(gap)
     rims[36:40, :] = rims[60:64, :] = True
-    far = np.zeros_like(strip)
-    far[:5, 150:] = True                            # a crack 35 px (0.8 mm) from the strip
-    np.testing.assert_array_equal(with_wide_gaps(rims | far, strip), strip | far)
-    sees = np.zeros_like(strip)
+    far = np.zeros_like(gap)
+    far[:5, 150:] = True                            # a crack 35 px (0.8 mm) from the gap
+    np.testing.assert_array_equal(with_wide_gaps(rims | far, gap), gap | far)
+    sees = np.zeros_like(gap)
     sees[37:63, :] = True                           # the network's own, 3 px wider each side
-    np.testing.assert_array_equal(with_wide_gaps(sees | far, strip), sees | far)
-    np.testing.assert_array_equal(with_wide_gaps(rims, np.zeros_like(strip)), rims)
+    holed = sees.copy()
+    holed[45:55, 80:120] = False                    # and a hole in it
+    np.testing.assert_array_equal(with_wide_gaps(holed | far, gap), sees | far)
+    np.testing.assert_array_equal(with_wide_gaps(rims, np.zeros_like(gap)), rims)
 
 
 def test_eval_tactile_scores_the_network_alone_on_request(monkeypatch, tmp_path):

@@ -453,7 +453,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--data", default="data/tactile", help="tactile: the data set folder")
     p.add_argument("--no-wide-gaps", action="store_true",
                    help="tactile on the held-out set: the network's mask alone, without the "
-                        "strips between the walls of gaps wider than it sees (the scenario's "
+                        "gaps wider than it sees found by their walls (the scenario's "
                         "wide_gaps; a folder given by --images is always scored on the network "
                         "alone)")
     p.add_argument("--images", default=None, help="a labelled folder's images (PNG/JPG) instead "

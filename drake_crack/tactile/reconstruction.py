@@ -36,8 +36,8 @@ from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 
 from drake_crack.planning.part_outline import distance_to_outline
-from drake_crack.regions import region_outline
-from drake_crack.skeleton import skeleton_graph, thin
+from drake_crack.regions import region_centreline, region_outline
+from drake_crack.skeleton import skeleton_graph
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
 from drake_crack.tactile.rims import departure, line_pixels, same_line, straight_rims
 from drake_crack.geometry import project_points
@@ -327,7 +327,7 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
     # narrower there.
     distance = cv2.distanceTransform(np.pad(mask, 1, constant_values=1).astype(np.uint8),
                                      cv2.DIST_L2, 5)[1:-1, 1:-1]
-    skeleton = thin(mask)
+    skeleton = region_centreline(mask)
     rows, cols = np.nonzero(skeleton)
     pixel_m = geometry.pixel_m * (1 - depth / geometry.Z_c_m)
     width = 2.0 * distance[rows, cols] * pixel_m

@@ -5,8 +5,9 @@ which on a rigid part is at an edge the gel rests on — a crack's wall, the par
 straight such edge is a straight line in the picture that departs from the picture's blur
 (``RIM_BLUR_PX``). ``straight_rims`` finds them (Hough lines on the departure, the lines of one
 rim averaged into one); ``drake_crack.tactile.reconstruction.felt_part_edge`` picks the part's edge
-among them and ``drake_crack.tactile.wide_gap`` the two walls of a gap the pad bridges. Lines are
-written as OpenCV's Hough lines: col·cos θ + row·sin θ = ρ (pixels). Pure functions.
+among them; ``drake_crack.tactile.wide_gap`` reads the rims round a gap the pad bridges, straight
+or not, from the same departure. Lines are written as OpenCV's Hough lines: col·cos θ + row·sin θ
+= ρ (pixels). Pure functions.
 """
 
 from __future__ import annotations
@@ -87,12 +88,3 @@ def rims_of_lines(rho: np.ndarray, theta: np.ndarray) -> list[tuple[float, float
         means.append(variants[joins, np.argmax(close[joins], axis=1)].mean(axis=0))
         free &= ~joins
     return [(float(r), float(t)) for r, t in means]
-
-
-def rim_span(rims: np.ndarray, rho: float, theta: float) -> float:
-    """The share of the line's pixels in view that are rim pixels."""
-    pixels = line_pixels(rho, theta, rims.shape)
-    if not len(pixels):
-        return 0.0
-    rows, cols = np.round(pixels).astype(int).T
-    return float(rims[rows, cols].mean())

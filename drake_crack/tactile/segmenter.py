@@ -69,19 +69,20 @@ class TactileSegmentation:
         self.wide_gaps = wide_gaps if wide_gaps is not None else WideGapConfig()
 
     def segment(self, image: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
-        """The crack mask of one frame: the network's, and the strips between the walls of gaps
-        wider than it sees (``tactile.wide_gap``, ``wide_gaps``); ``reference``, the sensor's
-        no-contact frame, is needed by a model whose card says ``input: difference`` (and
-        unused otherwise)."""
-        raw = image
-        if self.input == "difference":
-            if reference is None:
-                raise WeightsError(f"{self.weights.name}: reads difference images (its card: "
-                                   "input difference) and was given a raw frame without the "
-                                   "sensor's no-contact reference frame")
-            image = difference_image(image, reference)
-        probability = predict_probability(self.network, image, self.autocast, self.input_scale)
-        return with_wide_gaps(probability > self.threshold, wide_gap_mask(raw, self.wide_gaps))
+        """The crack mask of one frame: the network's, and the gaps wider than it sees
+        (``tactile.wide_gap``, ``wide_gaps``). ``reference``, the sensor's no-contact frame, is
+        needed by a model whose card says ``input: difference``; given, the gaps are read
+        against it too (a real sensor's marker dots, wear and shading cancel)."""
+        difference = None if reference is None else difference_image(image, reference)
+        if self.input == "difference" and difference is None:
+            raise WeightsError(f"{self.weights.name}: reads difference images (its card: "
+                               "input difference) and was given a raw frame without the "
+                               "sensor's no-contact reference frame")
+        network_input = difference if self.input == "difference" else image
+        probability = predict_probability(self.network, network_input, self.autocast,
+                                          self.input_scale)
+        gaps = wide_gap_mask(image if difference is None else difference, self.wide_gaps)
+        return with_wide_gaps(probability > self.threshold, gaps)
 
 
 class TactileCrackSegmenter(LeafSystem):

@@ -1,31 +1,43 @@
-"""Gaps the pad bridges: the strip between two rims in a tactile frame (issue 25).
+"""Gaps the pad bridges: flat gel enclosed by walls the gel falls into (issue 25).
 
 A gap wider than the tactile network has learnt (its training widths: 0.5–3 mm) shows it
-nothing it knows: the pad rests on both rims and the gel stays undeformed over the gap, so the
-frame is flat gel with two straight coloured lines where the gel bends over the walls. Flat gel
-looks the same pressed or not, so what tells the gap from the part beside it is which way the gel
-falls across each rim: a press pushes the touching gel towards the webcam, so the gel's height
-drops into the gap at both walls. That slope's direction is read from the rim's colour through
+nothing it knows: the pad rests on the part round it and the gel stays undeformed over it, so
+the frame is flat gel with coloured rims where the gel bends over the walls. Flat gel looks the
+same pressed or not, so what tells the gap from the part beside it is which way the gel falls
+across the rims round it: a press pushes the touching gel towards the webcam, so the gel's height
+drops into the gap at every wall. The rims (pixels departing from the frame's blur,
+``tactile.rims.departure``) cut the flat gel into regions; for each, the slope across the rims
+just outside it is read from their colour — the frame less the colour of the flat gel around
+(interpolated from flat pixels only, so the rim's own colour is not blurred into it) — through
 the sensor's linearised photometric model (``colour_per_gradient``: the colour change per unit
-slope along columns and rows); only its sign across the rim is used, which needs the LEDs'
-layout more than an exact calibration (untested against a model other than the renderer's). A pair of straight walls falling towards each other, far
-enough apart and with no other wall between them (two narrow cracks side by side are four
-walls), bounds a strip of crack, cut where the walls end along it. Where the network already
-marks most of a strip (a gap near the top of its range) its mask stands; elsewhere the strip
-replaces what the network marked along it (``with_wide_gaps``).
+slope along columns and rows). Only its sign across the rim is used, which needs the LEDs'
+layout more than an exact calibration: read against the sensor's no-contact reference frame
+(``difference_image``), the varied sensors of ``station.gelsight_variation`` — LEDs moved by up
+to 12°, marker dots, wear, shading, JPEG — keep it (``tests/test_wide_gap.py``); on their raw
+frames a 6 mm gap was found on 1 unit of 8 (a scratch run, not a test; a part's edge or a ridge
+gave no false gap on any), so a frame without its reference is read well only for a sensor like
+the default one (untested against a model other than the renderer's). A region
+is a gap when the gel falls into it along its rims (``MIN_FALLING_SHARE``), its walls face each
+other from opposite sides (``MAX_ONE_SIDEDNESS``: a part's edge, or one wall of a gap running off
+the view, falls the same way but from one side only) and it is at least ``min_width_mm`` wide
+with its walls. The walls need not be straight: a gap that bends or turns within the view, or
+ends in it, is one region. Each wall lies where the gel's fall across its rim is (its centroid,
+stretch by stretch along the rim); the mask is the region grown to it. A gap the network
+already covers by half fills the holes of its mask; any other replaces what the network marked
+along it (``with_wide_gaps``).
 
-Simplified: walls are straight lines (``WideGapConfig.min_span`` of the view, and within
-``STRAIGHT_PX`` of a line) — a wide gap whose walls bend within one 14 mm view, a junction of
-wide gaps, or a view holding only one wall is not found here. A wall is placed where the gel's
-slope across its rim is (a line through the slope's centroid stretch by stretch); the gel's
-wrap over the edge (``TactileRenderParams.elastomer_blur_px``) is not modelled back. On hardware
-the photometric model is the simulated sensor's, since a sign is all it gives; a sensor whose
-LEDs sit elsewhere needs its own ``colour_per_gradient``. Pure functions.
+Simplified: a gap one wall of which lies outside the view is not found (it reads as a part's
+edge); a region leaking through a break in its rim into the part beside it is read with the
+part's rims and not taken; forks of wide gaps are not tested. The gel's wrap over the edge
+(``TactileRenderParams.elastomer_blur_px``) is not modelled back; the walls' band
+(``WALL_BAND_PX``) is set so that they fall on the renderer's. On hardware the photometric
+model is the simulated sensor's, since a sign is all it gives; a sensor whose LEDs sit elsewhere
+would need its own ``colour_per_gradient`` (``wide_gap_mask`` takes one; the segmenter passes
+none). Pure functions.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
 from functools import cache
 
 import cv2
@@ -34,31 +46,56 @@ import numpy as np
 from drake_crack.scenario import WideGapConfig
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry
 from drake_crack.station.gelsight_image import TactileRenderer
-from drake_crack.tactile.rims import (RIM_BLUR_PX, departure, line_pixels, rim_span, same_line,
-                                      straight_rims)
+from drake_crack.tactile.rims import RIM_BLUR_PX, departure
 
-# A rim's slope is read from the departure within this many pixels of its line: the rim's
-# shading (the gel's bend blurred by the elastomer, σ ≈ 5 px) lies inside it, and the blur's
-# opposite lobes, which have the other sign, do not count.
-SLOPE_BAND_PX = 1.5 * RIM_BLUR_PX
-# A wall's line is refitted in a band laid along the last fit this many times: a rim's mean
-# Hough line leans (0.2–0.5° on the 6 mm test presses) and the fit settles, to 0.1 px, in two.
-WALL_FIT_ROUNDS = 4
-# Each stretch this long along the band (px, 0.7 mm) gives one place of the wall: long enough
-# that the sensor's noise averages out of its centroid, short enough to see where a wall ends.
-WALL_STRETCH_PX = 32
-# A stretch of a band with less slope per pixel than this share of the median stretch's is past
-# the wall's end (a straight wall's stretches differ by the LEDs' fall-off, ±35 %).
-WALL_PRESENT_SHARE = 0.25
-# The slope across a wall is one-signed: at least this share of its band's slope (|Σ| / Σ||)
-# falls the same way. Where the two walls of a narrow crack share one band it is ~0.
-MIN_SLOPE_AGREEMENT = 0.3
-# A wall's places lie within this of its line (px RMS, 0.07 mm): a bending wall is not a
-# straight line, and a strip between straight lines would leave it.
-STRAIGHT_PX = 3.0
-# The network's marks within this of a strip (px, 0.5 mm) are its reading of the strip's rims.
-REPLACE_NEAR_PX = 2 * SLOPE_BAND_PX
-# A strip the network's mask covers this much of is a gap the network sees: its mask stands.
+# The frame is smoothed by this σ (px) before its rims are read: the webcam's noise and JPEG's
+# blocks depart from the blur by about the rim threshold pixel by pixel, a rim (~40 px across)
+# by several times it.
+NOISE_SIGMA_PX = 2.0
+# A pixel is a rim where its departure exceeds the threshold and this many times the frame's
+# median departure (a noisy or worn sensor's flat gel departs by 7–15 levels at the median).
+RIM_OVER_MEDIAN = 3.0
+# A printed marker dot is this much darker than the gel round it (its brightest channel under
+# this share of the surroundings'); dots and the ring their blur leaves (this many px round them)
+# are neither rim nor flat gel: they say nothing of the slope.
+MARKER_DARKNESS = 0.6
+MARKER_RING_PX = 6
+# Rim pixels are grown by this (px) before the flat gel is cut into regions: a rim's departure
+# dips under the threshold here and there (the LEDs light it unevenly), and a region must not
+# leak through such a nick into the part beside it.
+SEAL_PX = 3
+# The flat gel's own colour under a rim comes from the flat pixels within this σ (px): wider
+# than a rim (~40 px across) so that both sides reach under its middle.
+BACKGROUND_SIGMA_PX = 3 * RIM_BLUR_PX
+# Blurs over the flat gel's colour are computed this many times coarser (``_wide_blur``).
+WIDE_BLUR_STEP = 4
+# A region's rims are read within this many pixels outside it: a rim's shading lies within
+# ~20 px of the flat gel on either side, and where the walls are placed depends on where the
+# band is cut — at 28 px they lie within ±1 px of the renders' walls (at 24 px 1–4 px inside
+# them, at 32 px 1–3 px outside; ``tests/test_wide_gap.py``, ``tests/test_touch.py``).
+WALL_BAND_PX = 3.5 * RIM_BLUR_PX
+# A wall's place is read over stretches of its rim this long (σ, px; 0.35 mm): long enough that
+# the sensor's noise averages out, short enough to follow a wall that bends.
+WALL_STRETCH_PX = 16.0
+# A gap's edge is smoothed over this σ (px): the pixel steps ``outside <= local_px`` leaves
+# along a wall go, a wall's bend (tens of pixels) stays.
+EDGE_SMOOTHING_PX = 3.0
+# Flat gel enclosed within a region by a hole's rim smaller than this (px²) is the region's: a
+# marker dot (radius 3–5 px, with its rim ~15 px across) or a speck of dust, not part.
+MAX_HOLE_AREA_PX2 = np.pi * (2 * RIM_BLUR_PX) ** 2
+# The gel falls into a gap along its rims: of the slope across them (weighted by its size), at
+# least this share falls into the region. A gap's regions read +1.0 in the renders, the pressed
+# part beside them −1.0 (``tests/test_wide_gap.py``'s frames).
+MIN_FALLING_SHARE = 0.5
+# The resultant of the directions into the region along its rims, over their sum (weighted by the
+# fall): a gap across the view reads 0.07, one turning by 40° 0.25, one ending in the view
+# 0.28–0.34; one wall alone — a part's edge, a gap whose other wall is off the view — 1.0, a
+# part's corner 0.73 (``tests/test_wide_gap.py``'s frames).
+MAX_ONE_SIDEDNESS = 0.5
+# The network's marks within this of a gap (px, 0.6 mm: a wall's band) are its reading of the
+# gap's rims.
+REPLACE_NEAR_PX = WALL_BAND_PX
+# A gap the network's mask covers this much of is one it sees: its mask keeps its edges there.
 NETWORK_SEES_SHARE = 0.5
 
 
@@ -68,194 +105,157 @@ def simulated_colour_per_gradient() -> np.ndarray:
     return TactileRenderer().colour_per_gradient()
 
 
-def _signed_distance(rho: float, theta: float, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-    return cols * np.cos(theta) + rows * np.sin(theta) - rho
+def _wide_blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
+    """A Gaussian blur of ``sigma_px`` (float32) computed at a quarter of the resolution: what
+    it leaves is smooth on that scale, and the full-size blur costs ~30 ms a channel."""
+    h, w = image.shape[:2]
+    small = cv2.resize(image, (w // WIDE_BLUR_STEP, h // WIDE_BLUR_STEP),
+                       interpolation=cv2.INTER_AREA)
+    small = cv2.GaussianBlur(small, (0, 0), sigma_px / WIDE_BLUR_STEP)
+    return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
-@dataclass(frozen=True)
-class Wall:
-    """A gap's wall in a tactile frame (pixels): the line col·cos θ + row·sin θ = ρ, the side
-    the gap lies on (+1: col·cos θ + row·sin θ − ρ > 0), and where along the line the gel bends
-    over it, ``t_from``–``t_to`` of t = −col·sin θ + row·cos θ (infinite where it runs out of
-    the view)."""
-
-    rho: float
-    theta: float
-    side: float
-    t_from: float
-    t_to: float
-
-    def along(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        return -cols * np.sin(self.theta) + rows * np.cos(self.theta)
-
-    def into_gap(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
-        """How far (px) each pixel lies on the gap's side of the wall."""
-        return self.side * _signed_distance(self.rho, self.theta, rows, cols)
-
-    def gap_direction(self) -> np.ndarray:
-        """(col, row) unit vector from the wall into its gap."""
-        return self.side * np.array([np.cos(self.theta), np.sin(self.theta)])
+def _disc(radius_px: int) -> np.ndarray:
+    """A disc-shaped structuring element of ``radius_px``."""
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
 
 
-def wall(departed: np.ndarray, rho: float, theta: float, colour_per_gradient: np.ndarray,
-         grid: tuple[np.ndarray, np.ndarray] | None = None) -> Wall | None:
-    """The wall under the straight rim (ρ, θ): the line fitted to where the gel slopes across
-    the rim within ``SLOPE_BAND_PX`` of it, the side the gel falls towards, and the stretches of
-    ``WALL_STRETCH_PX`` along it where the slope per pixel is at least ``WALL_PRESENT_SHARE`` of
-    its median stretch's (a crack's end, or its bend away, ends the wall there). None where the
-    band's slope does not fall one way (``MIN_SLOPE_AGREEMENT``) or the wall is not straight
-    (``STRAIGHT_PX``). ``grid``: the frame's (rows, cols) index arrays, if already made."""
-    if grid is None:
-        grid = _grid(departed.shape[:2])
-    rows, cols = grid
-    unmix = np.linalg.pinv(colour_per_gradient).T
-    side = None
-    for fit in range(WALL_FIT_ROUNDS + 1):
-        normal = np.array([np.cos(theta), np.sin(theta)])
-        along = np.array([-np.sin(theta), np.cos(theta)])
-        distance = _signed_distance(rho, theta, rows, cols)
-        band = np.abs(distance) <= SLOPE_BAND_PX
-        if not band.any():
-            return None
-        # The gel's slope (d height / d column, d height / d row) at each pixel of the band, and
-        # its part across the rim.
-        across = (departed[band] @ unmix) @ normal
-        if side is None:
-            rising = float(across.sum())
-            if abs(rising) < MIN_SLOPE_AGREEMENT * float(np.abs(across).sum()):
-                return None
-            side = -float(np.sign(rising))
-        weight = np.maximum(-side * across, 0.0)
-        # Where the slope lies across the band, stretch by stretch along it (weighted by how much
-        # slope each holds), and the straight line through those places (offset a + b·t from
-        # the line): a fit of all the band's pixels at once would lean to where the LEDs make
-        # the rim brighter.
-        t = cols[band] * along[0] + rows[band] * along[1]
-        stretch = np.floor((t - t.min()) / WALL_STRETCH_PX).astype(int)
-        mass = np.bincount(stretch, weight)
-        felt = mass > 0
-        if felt.sum() < 3:
-            return None
-        t_mean = np.bincount(stretch, weight * t)[felt] / mass[felt]
-        d_mean = np.bincount(stretch, weight * distance[band])[felt] / mass[felt]
-        if fit == WALL_FIT_ROUNDS:
-            # Per pixel of the band: the view's border cuts the band's first and last stretch.
-            density = mass / np.maximum(np.bincount(stretch), 1)
-            present = density >= WALL_PRESENT_SHARE * np.median(density[felt])
-            places = present[felt]
-            if np.sqrt(np.average(d_mean[places] ** 2, weights=mass[felt][places])) > STRAIGHT_PX:
-                return None
-            first, last = np.nonzero(present)[0][[0, -1]]
-            # A wall present up to the view's border goes on past it.
-            t_from = -np.inf if first == 0 else t.min() + first * WALL_STRETCH_PX
-            t_to = np.inf if last == len(density) - 1 else t.min() + (last + 1) * WALL_STRETCH_PX
-            return Wall(float(rho), theta, side, float(t_from), float(t_to))
-        b, a = np.polyfit(t_mean, d_mean, 1, w=np.sqrt(mass[felt]))
-        normal = (normal - b * along) / np.hypot(1.0, b)
-        rho, theta = (rho + a) / np.hypot(1.0, b), float(np.arctan2(normal[1], normal[0]))
-    raise AssertionError("unreachable: the last round returns")
+def gel_slope(image: np.ndarray, flat: np.ndarray, colour_per_gradient: np.ndarray
+              ) -> np.ndarray:
+    """(H, W, 2) float32: the gel's slope (d height / d column, d height / d row; up is towards
+    the part) read from the frame's colour less the flat gel's around it — interpolated from the
+    ``flat`` pixels only, over ``BACKGROUND_SIGMA_PX`` — through ``colour_per_gradient``."""
+    picture = np.asarray(image, np.float32)
+    weight = flat.astype(np.float32)
+    spread = _wide_blur(weight, BACKGROUND_SIGMA_PX)
+    background = (_wide_blur(picture * weight[..., None], BACKGROUND_SIGMA_PX)
+                  / np.maximum(spread, 1e-3)[..., None])
+    unmix = np.linalg.pinv(colour_per_gradient).T.astype(np.float32)
+    return (picture - background) @ unmix
 
 
-def _grid(shape: tuple[int, int]) -> tuple[np.ndarray, np.ndarray]:
-    """The (rows, cols) of every pixel, float32 (the distance arithmetic's cost halves)."""
-    rows, cols = np.mgrid[0:shape[0], 0:shape[1]].astype(np.float32)
-    return rows, cols
+def marker_pixels(picture: np.ndarray) -> np.ndarray:
+    """(H, W) bool: printed marker dots (``MARKER_DARKNESS``) and ``MARKER_RING_PX`` round them
+    in a frame (float RGB). In a frame's difference against its reference only where the gel's
+    shear moved a dot off its place at rest is it dark; where the dot was, the difference is
+    bright and is left to the rims (a speck: a filled hole or noise in a wall's band)."""
+    value = picture.max(axis=2)
+    around = _wide_blur(value, BACKGROUND_SIGMA_PX)
+    dark = (value < MARKER_DARKNESS * around).astype(np.uint8)
+    return cv2.dilate(dark, _disc(MARKER_RING_PX)) > 0
 
 
-def _midpoint(w: Wall, shape: tuple[int, int]) -> np.ndarray:
-    """(row, col): the middle of the wall's line in view."""
-    return line_pixels(w.rho, w.theta, shape).mean(axis=0)
+def _with_small_holes(region: np.ndarray) -> np.ndarray:
+    """The region (uint8) with its holes under ``MAX_HOLE_AREA_PX2`` filled."""
+    holes = (region == 0).astype(np.uint8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(holes, connectivity=4)
+    h, w = region.shape
+    out = region.copy()
+    for label in range(1, count):
+        x, y, bw, bh, area = stats[label]
+        touches_border = x == 0 or y == 0 or x + bw == w or y + bh == h
+        if area < MAX_HOLE_AREA_PX2 and not touches_border:
+            out[labels == label] = 1
+    return out
 
 
-def _angle_apart_deg(theta_a: float, theta_b: float) -> float:
-    """The angle between two lines (degrees, 0–90)."""
-    d = abs(theta_a - theta_b) % np.pi
-    return float(np.degrees(min(d, np.pi - d)))
-
-
-def find_walls(image: np.ndarray, config: WideGapConfig,
-               colour_per_gradient: np.ndarray | None = None) -> list[Wall]:
-    """The straight walls a tactile frame (uint8 RGB) shows: rims across ``config.min_span`` of
-    the view (``tactile.rims.straight_rims``) with a one-signed slope across them, each once."""
-    model = simulated_colour_per_gradient() if colour_per_gradient is None else colour_per_gradient
-    departed = departure(image)
-    rims, lines = straight_rims(departed, config.min_deviation, config.min_votes_fraction)
-    lines = [line for line in lines if rim_span(rims, *line) >= config.min_span]
-    if len(lines) < 2:               # a gap needs two walls
-        return []
-    grid = _grid(image.shape[:2])
-    walls: list[Wall] = []
-    for rho, theta in lines:
-        found = wall(departed, rho, theta, model, grid)
-        if found is None or not len(line_pixels(found.rho, found.theta, image.shape[:2])):
-            continue
-        # Rims of one wall (its band crossed at two angles) fit to one line.
-        if any(same_line(found.rho, found.theta, w.rho, w.theta) is not None
-               and found.gap_direction() @ w.gap_direction() > 0 for w in walls):
-            continue
-        walls.append(found)
-    return walls
+def gap_region(region: np.ndarray, rims: np.ndarray, slope: np.ndarray, min_width_px: float
+               ) -> np.ndarray | None:
+    """The gap (bool, ``region``'s shape) a region of flat gel (uint8) bounded by ``rims`` is,
+    grown to its walls — or None where the gel does not fall into it from opposite sides
+    (``MIN_FALLING_SHARE``, ``MAX_ONE_SIDEDNESS``) or it is narrower than ``min_width_px``."""
+    filled = _with_small_holes(region)
+    inside = cv2.distanceTransform(filled, cv2.DIST_L2, 5)
+    outside = cv2.distanceTransform(1 - filled, cv2.DIST_L2, 5)
+    band = (outside > 0) & (outside <= WALL_BAND_PX) & rims
+    if not band.any():
+        return None
+    d_row, d_col = np.gradient(outside)
+    norm = np.maximum(np.hypot(d_row, d_col), 1e-6)
+    into_col, into_row = -d_col[band] / norm[band], -d_row[band] / norm[band]
+    # The gel's height change per pixel stepping into the region: negative where it falls.
+    rise = slope[band, 0] * into_col + slope[band, 1] * into_row
+    if -rise.sum() < MIN_FALLING_SHARE * np.abs(rise).sum():
+        return None
+    fall = np.maximum(-rise, 0.0)
+    one_sided = np.hypot(fall @ into_col, fall @ into_row) / fall.sum()
+    if one_sided > MAX_ONE_SIDEDNESS:
+        return None
+    wall_px = float(fall @ outside[band] / fall.sum())
+    if 2.0 * (float(inside.max()) + wall_px) < min_width_px:
+        return None
+    # Each wall where the fall across its rim is, stretch by stretch: the LEDs light the walls
+    # of one gap differently, so their rims leave the flat gel at different distances.
+    weight = np.zeros(region.shape, np.float32)
+    weight[band] = fall
+    spread = cv2.GaussianBlur(weight, (0, 0), WALL_STRETCH_PX)
+    local_px = (cv2.GaussianBlur(weight * outside, (0, 0), WALL_STRETCH_PX)
+                / np.maximum(spread, 1e-12))
+    # Far along a rim from any fall (a stretch the LEDs leave dark) the ratio is noise: the
+    # region's mean place stands there.
+    local_px = np.where(spread > 1e-3 * spread.max(), local_px, wall_px)
+    gap = ((filled > 0) | (outside <= local_px)).astype(np.float32)
+    # Its edge smoothed: a pixel-ragged edge would grow skeleton spurs, each measuring a width
+    # of a few pixels (``tactile.reconstruction``).
+    return cv2.GaussianBlur(gap, (0, 0), EDGE_SMOOTHING_PX) > 0.5
 
 
 def wide_gap_mask(image: np.ndarray, config: WideGapConfig,
                   colour_per_gradient: np.ndarray | None = None,
                   geometry: GelSightGeometry = GELSIGHT) -> np.ndarray:
-    """(H, W) bool: the strips between the walls (``find_walls``) of the wide gaps a tactile
-    frame (uint8 RGB) shows — empty when ``config.enabled`` is false or none is there."""
+    """(H, W) bool: the wide gaps (``gap_region``) a tactile frame shows — uint8 RGB, the frame
+    itself or its ``difference_image`` against the sensor's reference (the better read) — empty
+    when ``config.enabled`` is false or none is there."""
     shape = image.shape[:2]
     mask = np.zeros(shape, bool)
     if not config.enabled:
         return mask
-    walls = find_walls(image, config, colour_per_gradient)
-    middle = [_midpoint(w, shape) for w in walls]
+    model = simulated_colour_per_gradient() if colour_per_gradient is None else colour_per_gradient
+    picture = cv2.GaussianBlur(np.asarray(image, np.float32), (0, 0), NOISE_SIGMA_PX)
+    markers = marker_pixels(picture)
+    departed = np.abs(departure(picture)).sum(axis=2)
+    departed[markers] = 0.0
+    rims = departed > max(config.min_deviation, RIM_OVER_MEDIAN * float(np.median(departed)))
+    flat = cv2.dilate(rims.astype(np.uint8), _disc(SEAL_PX)) == 0
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(flat.astype(np.uint8),
+                                                               connectivity=4)
     min_width_px = config.min_width_mm * 1e-3 / geometry.pixel_m
-    pairs = []
-    for i, wall_i in enumerate(walls):
-        for j in range(i + 1, len(walls)):
-            wall_j = walls[j]
-            if _angle_apart_deg(wall_i.theta, wall_j.theta) > config.parallel_deg:
-                continue
-            # Each wall's gel falls towards the other: the other lies on its gap's side.
-            d_ij = float(wall_i.into_gap(*middle[j]))
-            d_ji = float(wall_j.into_gap(*middle[i]))
-            if d_ij <= 0 or d_ji <= 0 or 0.5 * (d_ij + d_ji) < min_width_px:
-                continue
-            between = any(wall_i.into_gap(*m) > SLOPE_BAND_PX
-                          and wall_j.into_gap(*m) > SLOPE_BAND_PX
-                          for k, m in enumerate(middle) if k not in (i, j))
-            if not between:
-                pairs.append((0.5 * (d_ij + d_ji), i, j))
-    rows, cols = _grid(shape)
-    used: set[int] = set()
-    for _, i, j in sorted(pairs):
-        if i in used or j in used:
+    # A region narrower than the gap less its two walls' bands is not one (and a region is at
+    # least as large as the square its width spans).
+    min_side_px = max(min_width_px - 2 * WALL_BAND_PX, 1.0)
+    slope = None
+    # The band round a region and a pixel more each way for the distance transforms' edge.
+    margin = int(WALL_BAND_PX) + 2
+    for label in range(1, count):
+        x, y, w, h, area = stats[label]
+        if min(w, h) < min_side_px or area < min_side_px ** 2:
             continue
-        used |= {i, j}
-        strip = np.ones(shape, bool)
-        for w in (walls[i], walls[j]):
-            t = w.along(rows, cols)
-            strip &= (w.into_gap(rows, cols) > 0) & (t >= w.t_from) & (t <= w.t_to)
-        mask |= strip
+        if slope is None:
+            slope = gel_slope(picture, flat & ~markers, model)
+        # The region's box and its band round it: a crop keeps the distance transforms small.
+        r0, r1 = max(y - margin, 0), min(y + h + margin, shape[0])
+        c0, c1 = max(x - margin, 0), min(x + w + margin, shape[1])
+        region = (labels[r0:r1, c0:c1] == label).astype(np.uint8)
+        gap = gap_region(region, rims[r0:r1, c0:c1], slope[r0:r1, c0:c1], min_width_px)
+        if gap is not None:
+            mask[r0:r1, c0:c1] |= gap
     return mask
 
 
-def with_wide_gaps(network_mask: np.ndarray, strips: np.ndarray) -> np.ndarray:
-    """The network's crack mask with the wide gaps' ``strips`` (``wide_gap_mask``): a strip the
-    network already covers (``NETWORK_SEES_SHARE``) is left to it — it is trained there and
-    follows a bending wall, which a strip does not; any other strip replaces the network's marks
-    within ``REPLACE_NEAR_PX`` of it (its reading of the strip's rims)."""
+def with_wide_gaps(network_mask: np.ndarray, gaps: np.ndarray) -> np.ndarray:
+    """The network's crack mask with the wide ``gaps`` (``wide_gap_mask``). A gap the network
+    already covers (``NETWORK_SEES_SHARE``: a gap near the top of its training widths) is added to
+    its mask, which fills the holes it left where the flat gel looks like part and keeps its own
+    edges; any other gap takes the place of what the network marked within ``REPLACE_NEAR_PX`` of
+    it (its reading of the gap's rims as crack edges)."""
     network_mask = np.asarray(network_mask, bool)
-    if not strips.any():
+    if not gaps.any():
         return network_mask
-    count, labels = cv2.connectedComponents(strips.astype(np.uint8), connectivity=8)
-    add = np.zeros_like(network_mask)
+    count, labels = cv2.connectedComponents(gaps.astype(np.uint8), connectivity=8)
+    replace = np.zeros_like(network_mask)
     for label in range(1, count):
-        strip = labels == label
-        if network_mask[strip].mean() < NETWORK_SEES_SHARE:
-            add |= strip
-    if not add.any():
-        return network_mask
-    size = 2 * int(REPLACE_NEAR_PX) + 1
-    near = cv2.dilate(add.astype(np.uint8),
-                      cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (size, size))) > 0
-    return (network_mask & ~near) | add
+        gap = labels == label
+        if network_mask[gap].mean() < NETWORK_SEES_SHARE:
+            replace |= gap
+    near = cv2.dilate(replace.astype(np.uint8), _disc(int(REPLACE_NEAR_PX))) > 0
+    return (network_mask & ~near) | gaps
