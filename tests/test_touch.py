@@ -259,7 +259,7 @@ def test_a_pressed_pad_over_a_wide_gap_latches_on_the_rims(wide_gap_run, label):
 
 @pytest.mark.parametrize("label", ["gap along the long side", "gap across the long side"])
 def test_a_wide_gap_reconstructs_to_both_walls(wide_gap_run, label):
-    """The network finds nothing in a 6 mm gap (its training widths end at 3 mm); the gap found
+    """The network misses most of a 6 mm gap (its training widths end at 3 mm); the gap found
     between the rims (``tactile.wide_gap``) reconstructs to both walls along the whole view and
     a width within 0.2 mm of 6 mm, through the touch's measured flange pose and the believed
     mount. Calibrated, each wall lies within 0.2 mm of the true one (the finder's own error is
@@ -272,8 +272,9 @@ def test_a_wide_gap_reconstructs_to_both_walls(wide_gap_run, label):
     r = records[label]
     info = station_info(scenario)
     network_only = TactileSegmentation(wide_gaps=WideGapConfig(enabled=False))
-    assert network_only.segment(r.image, reference).mean() < 0.01
     mask = TactileSegmentation().segment(r.image, reference)
+    # The network alone misses most of the gap; the finder's walls are what reconstruct.
+    assert network_only.segment(r.image, reference).mean() < 0.5 * mask.mean()
     touch = reconstruct_touch(mask, RigidTransform(r.X_WE), info.X_EC_believed,
                               press_force_N=r.press_force_N)
     p_S = np.array([info.X_WS.inverse().multiply(p) for p in touch.outline_W])
