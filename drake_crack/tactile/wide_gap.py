@@ -53,7 +53,8 @@ from drake_crack.tactile.rims import RIM_BLUR_PX, departure
 # by several times it.
 NOISE_SIGMA_PX = 2.0
 # A pixel is a rim where its departure exceeds the threshold and this many times the frame's
-# median departure (a noisy or worn sensor's flat gel departs by 7–15 levels at the median).
+# median departure (a noisy or worn sensor's flat gel departs by 7–15 levels at the median in
+# the difference image, up to 45 in the raw frame of a unit with dense marker dots).
 RIM_OVER_MEDIAN = 3.0
 # A printed marker dot is this much darker than the gel round it (its brightest channel under
 # this share of the surroundings'); dots and the ring their blur leaves (this many px round them)
@@ -107,7 +108,8 @@ def simulated_colour_per_gradient() -> np.ndarray:
 
 def _wide_blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
     """A Gaussian blur of ``sigma_px`` (float32) computed at a quarter of the resolution: what
-    it leaves is smooth on that scale, and the full-size blur costs ~30 ms a channel."""
+    it leaves is smooth on that scale, and at full size these blurs were most of the finder's
+    time (cProfile of a 6 mm gap's frame)."""
     h, w = image.shape[:2]
     small = cv2.resize(image, (w // WIDE_BLUR_STEP, h // WIDE_BLUR_STEP),
                        interpolation=cv2.INTER_AREA)
@@ -150,13 +152,10 @@ def _with_small_holes(region: np.ndarray) -> np.ndarray:
     holes = (region == 0).astype(np.uint8)
     count, labels, stats, _ = cv2.connectedComponentsWithStats(holes, connectivity=4)
     h, w = region.shape
-    out = region.copy()
-    for label in range(1, count):
-        x, y, bw, bh, area = stats[label]
-        touches_border = x == 0 or y == 0 or x + bw == w or y + bh == h
-        if area < MAX_HOLE_AREA_PX2 and not touches_border:
-            out[labels == label] = 1
-    return out
+    x, y, bw, bh, area = stats.T
+    small = (area < MAX_HOLE_AREA_PX2) & (x > 0) & (y > 0) & (x + bw < w) & (y + bh < h)
+    small[0] = False                                 # the region itself
+    return np.where(small[labels], 1, region).astype(np.uint8)
 
 
 def gap_region(region: np.ndarray, rims: np.ndarray, slope: np.ndarray, min_width_px: float
