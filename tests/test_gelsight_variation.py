@@ -248,3 +248,57 @@ def test_a_tilted_shallow_press_labels_no_crack_where_the_gel_does_not_reach():
     boundary_m = 0.00014 / np.tan(np.deg2rad(3.0))
     expected = (GELSIGHT.view_height_m / 2 + boundary_m) / GELSIGHT.view_height_m
     assert tilted.mean() == pytest.approx(expected, abs=0.01)
+
+
+def test_the_part_mask_is_where_the_view_sees_the_parts_top_face():
+    """A webcam looking down at the middle of the part's +x edge sees the part in the columns
+    left of the edge and nothing past it; one over the middle sees the part everywhere."""
+    from pydrake.math import RigidTransform, RollPitchYaw
+
+    from drake_crack.station.gelsight import webcam_K
+    from drake_crack.tactile.dataset import part_mask
+
+    K, size_m = webcam_K(GELSIGHT), (0.12, 0.08)
+    R_SC = RollPitchYaw(np.pi, 0.0, 0.0).ToRotationMatrix()      # x along x_S, looking down
+
+    def seen(x_m: float) -> np.ndarray:
+        p_SC = np.array([x_m, 0.0, GELSIGHT.Z_c_m])
+        return part_mask(RigidTransform(R_SC, p_SC).inverse(), K, SHAPE, size_m)
+
+    assert seen(0.0).all()
+    edge = seen(0.06)
+    edge_col = K[0, 2]
+    assert edge[:, : int(edge_col) - 1].all() and not edge[:, int(edge_col) + 2:].any()
+    past = seen(0.06 + 0.25 * GELSIGHT.view_width_m)
+    assert past.mean() == pytest.approx(0.25, abs=0.01)
+
+
+def test_a_data_set_marks_what_lies_past_the_part_and_adds_it_to_an_old_one(tmp_path):
+    """Every image gets ``parts/``: the cracks all lie on the part, a view over the part's edge
+    has pixels past it. A data set rendered before ``parts/`` existed (here: the folder
+    removed) gets the same masks from its meta on the next run, nothing rendered again."""
+    import shutil
+
+    from drake_crack.tactile.dataset import TactileDatasetParams, make_tactile_dataset
+
+    params = TactileDatasetParams(structures=2, touches_per_structure=2, edge_touches=2)
+    out = make_tactile_dataset(tmp_path / "tactile", params)
+    parts, rendered = {}, {}
+    for side in ("train", "test"):
+        for image in (out / side / "images").iterdir():
+            part = cv2.imread(str(out / side / "parts" / image.name), cv2.IMREAD_GRAYSCALE) > 0
+            mask = cv2.imread(str(out / side / "masks" / image.name), cv2.IMREAD_GRAYSCALE) > 0
+            assert not (mask & ~part).any(), image.name
+            parts[side, image.name], rendered[side, image.name] = part, image.stat().st_mtime_ns
+    # The last two touches of each structure hang over its edge.
+    edge_views = [k for k in parts if int(k[1].split("_")[1][:3]) >= max(
+        int(n.split("_")[1][:3]) for s, n in parts if n.split("_")[0] == k[1].split("_")[0]) - 1]
+    assert edge_views and all(not parts[k].all() for k in edge_views)
+    assert any(parts[k].all() for k in parts if k not in edge_views)
+    for side in ("train", "test"):
+        shutil.rmtree(out / side / "parts")
+    make_tactile_dataset(out, params)
+    for (side, name), part in parts.items():
+        again = cv2.imread(str(out / side / "parts" / name), cv2.IMREAD_GRAYSCALE) > 0
+        assert np.array_equal(again, part), name
+        assert (out / side / "images" / name).stat().st_mtime_ns == rendered[side, name]

@@ -222,7 +222,6 @@ def test_camera_noise_systems_are_repeatable_at_a_time_and_change_between_captur
 
 def test_gel_stiffness_calibration_matches_the_simulated_gel():
     """The reconstruction's gel stiffness is what a flat press on the simulated gel gives."""
-    from pydrake.geometry import HydroelasticContactRepresentation
     from pydrake.math import RigidTransform, RotationMatrix
 
     from drake_crack.tactile.probe import KinematicProbe
@@ -230,19 +229,52 @@ def test_gel_stiffness_calibration_matches_the_simulated_gel():
     probe = KinematicProbe(load_scenario())
     flat = probe.info.X_WS @ RigidTransform(RotationMatrix.MakeXRotation(np.pi),
                                             [-0.045, -0.04, 0.0])
-    forces = []
-    for depth in (0.0002, 0.0004):
-        probe.place(flat @ RigidTransform([0.0, 0.0, depth]))
-        query = probe.diagram.GetOutputPort("truth.query_object").Eval(probe.context)
-        surfaces, _ = query.ComputeContactSurfacesWithFallback(
-            HydroelasticContactRepresentation.kPolygon)
-        force = 0.0
-        for surface in surfaces:
-            mesh, pressure = surface.poly_mesh_W(), surface.poly_e_MN()
-            force += sum(pressure.EvaluateCartesian(i, mesh.element_centroid(i)) * mesh.area(i)
-                         for i in range(mesh.num_elements()))
-        forces.append(force / depth)
+    forces = [_press_force_N(probe, flat @ RigidTransform([0.0, 0.0, depth])) / depth
+              for depth in (0.0002, 0.0004)]
     assert np.mean(forces) == pytest.approx(gelsight.GELSIGHT.gel_stiffness_N_per_m, rel=0.1)
+
+
+def _press_force_N(probe, X_WF) -> float:
+    """The simulated gel's hydroelastic force with the pad face at X_WF (N)."""
+    from pydrake.geometry import HydroelasticContactRepresentation
+
+    probe.place(X_WF)
+    query = probe.diagram.GetOutputPort("truth.query_object").Eval(probe.context)
+    surfaces, _ = query.ComputeContactSurfacesWithFallback(
+        HydroelasticContactRepresentation.kPolygon)
+    force = 0.0
+    for surface in surfaces:
+        mesh, pressure = surface.poly_mesh_W(), surface.poly_e_MN()
+        force += sum(pressure.EvaluateCartesian(i, mesh.element_centroid(i)) * mesh.area(i)
+                     for i in range(mesh.num_elements()))
+    return force
+
+
+def test_a_press_on_half_the_pad_takes_half_the_force_as_the_depth_model_says():
+    """With the pad's centre over the part's edge half the pad rests on the part: the simulated
+    gel pushes back with half a flat press's force for the same depth, which is what
+    ``press_depth_m``'s supported share assumes (the reconstruction of a press over a wide gap
+    or past the edge)."""
+    from pydrake.math import RigidTransform, RotationMatrix
+
+    from drake_crack.structures.spec import resolve_spec
+    from drake_crack.tactile.probe import KinematicProbe
+    from drake_crack.tactile.reconstruction import supported_share
+
+    scenario = load_scenario()
+    probe = KinematicProbe(scenario)
+    sx = resolve_spec(scenario.structure.spec).size_m[0] / 2
+    down = RotationMatrix.MakeXRotation(np.pi)
+    depth = 0.0003
+    flat = _press_force_N(probe, probe.info.X_WS @ RigidTransform(down, [-0.045, -0.04, 0.0])
+                          @ RigidTransform([0.0, 0.0, depth]))
+    half = _press_force_N(probe, probe.info.X_WS @ RigidTransform(down, [-sx, -0.04, 0.0])
+                          @ RigidTransform([0.0, 0.0, depth]))
+    assert half / flat == pytest.approx(0.5, abs=0.03)
+    # The share read off the view (the gel the surface does not reach), margins carried on.
+    share = supported_share(probe.height_map() <= 0.0)
+    assert share == pytest.approx(half / flat, abs=0.03)
+    assert gelsight.GELSIGHT.press_depth_m(half, share) == pytest.approx(depth, rel=0.08)
 
 
 def test_rendered_pixels_line_up_with_labels_drawn_from_the_intrinsics():

@@ -396,3 +396,134 @@ def test_the_report_leaves_out_what_a_second_press_on_the_same_place_did_not_fee
     contradicted = report([felt, empty])
     assert contradicted.reconstruction.touches == 0
     assert contradicted.verdicts[0].empty_touches == 2
+
+
+def test_a_press_on_part_of_the_pad_indents_it_deeper_by_the_share_it_rests_on():
+    """The calibrated stiffness is a whole-pad press's: on half the pad the same force goes
+    twice as deep, never past the gel; a share outside (0, 1] is refused naming it.
+    ``supported_share`` reads the share off the view (mask and one-wall regions alike), never
+    under ``MIN_SUPPORTED_SHARE``."""
+    from drake_crack.tactile.reconstruction import MIN_SUPPORTED_SHARE, supported_share
+
+    whole = GELSIGHT.press_depth_m(6.0)
+    assert GELSIGHT.press_depth_m(6.0, 0.5) == pytest.approx(2 * whole)
+    assert GELSIGHT.press_depth_m(1e3, 0.5) == GELSIGHT.gel_thickness_m
+    for bad in (0.0, 1.5):
+        with pytest.raises(ValueError, match=f"supported_share: must be in .*got {bad}"):
+            GELSIGHT.press_depth_m(6.0, bad)
+    half = np.zeros((480, 640), bool)
+    half[:, 320:] = True
+    assert supported_share(half) == pytest.approx(0.5)
+    assert supported_share(np.zeros_like(half), half) == pytest.approx(0.5)
+    assert supported_share(np.zeros_like(half)) == 1.0
+    assert supported_share(np.ones_like(half)) == MIN_SUPPORTED_SHARE
+    # A 6 mm gap across the view's middle: the pad's margins beyond its ends are the rims',
+    # so the pad (14.5 mm that way) rests on 8.5 mm of it, not the view's 4.5 of 10.5.
+    gap = np.abs(np.arange(480) - 239.5)[:, None] * GELSIGHT.pixel_m <= 0.003
+    gap = np.broadcast_to(gap, (480, 640))
+    assert supported_share(gap) == pytest.approx(8.5 / 14.5, abs=0.01)
+
+
+def _part_beside(X_WC: RigidTransform, edge_y_m: float) -> np.ndarray:
+    """A big part's outline (world corners) whose side runs along the view's x at
+    ``edge_y_m`` (webcam frame), the part on the −y side."""
+    edge_W = X_WC.multiply([0.0, edge_y_m, GELSIGHT.Z_c_m])
+    side_W = X_WC.rotation().multiply([1.0, 0.0, 0.0])
+    into_W = X_WC.rotation().multiply([0.0, -1.0, 0.0])
+    return np.array([edge_W - 0.1 * side_W, edge_W + 0.1 * side_W,
+                     edge_W + 0.1 * side_W + 0.2 * into_W, edge_W - 0.1 * side_W + 0.2 * into_W])
+
+
+def test_flat_gel_beside_one_wall_on_the_part_is_a_gap_past_its_edge_it_is_not():
+    """``one_wall_gaps`` keeps a one-wall region lying on the part farther than the band from
+    its outline (a gap wider than the view); one reaching past the outline, or within the band,
+    is the gel hanging past the part's edge. The reconstruction takes the kept region's wall,
+    and no centreline or width from it (the gap's middle is out of view)."""
+    from drake_crack.tactile.reconstruction import one_wall_gaps
+
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_WC = X_WE @ GELSIGHT.X_GC
+    K = webcam_K()
+    rows = (np.arange(GELSIGHT.image_height_px)[:, None] - K[1, 2]) / K[1, 1] * GELSIGHT.Z_c_m
+    free = np.broadcast_to(rows > 0.001, (GELSIGHT.image_height_px,
+                                          GELSIGHT.image_width_px)).copy()
+    band_m = RejectionParams().edge_band_m
+    # The part's edge 2 cm past the view: the free gel is a gap's.
+    on_part = _part_beside(X_WC, 0.02)
+    np.testing.assert_array_equal(one_wall_gaps(free, X_WC, 0.0, on_part, band_m), free)
+    # The edge 3 mm past the view, inside the band, or at the wall itself: the part's edge.
+    for edge_y_m in (0.0052 + 0.003, 0.001):
+        assert not one_wall_gaps(free, X_WC, 0.0, _part_beside(X_WC, edge_y_m), band_m).any()
+    assert not one_wall_gaps(free, X_WC, 0.0, np.zeros((0, 3)), band_m).any()
+    touch = reconstruct_touch(free, X_WE, GELSIGHT.X_GC, one_wall=free)
+    assert len(touch.outline_W) > 0 and len(touch.centreline_W) == 0
+    wall_C = np.array([X_WC.inverse().multiply(p) for p in touch.outline_W])
+    assert np.all(np.abs(wall_C[:, 1] - 0.001) < 2 * GELSIGHT.pixel_m)
+
+
+def test_a_touch_beside_one_wall_counts_as_felt_on_the_part_and_empty_past_its_edge():
+    """Three touches along a visual edge that each show flat gel beside one wall and nothing the
+    network marked: on the part, away from its outline, each is a gap one wall of which is out
+    of view — felt (the edge kept), its wall reconstructed at the press's depth for the share
+    of the pad on the part, no centreline or width from it; with the outline along that wall it is the part's edge —
+    three empty touches, the edge rejected by the paper's rule, nothing reconstructed."""
+    from drake_crack.motion.touch_log import TouchLog, TouchRecord
+    from drake_crack.planning.contacts import Contact, ContactPlan
+    from drake_crack.tactile.reconstructor import make_report
+    from drake_crack.tactile.segmenter import TactileResult, TactileResults
+
+    X_WE = RigidTransform(RotationMatrix.MakeXRotation(np.pi), [0.45, 0.0, 0.07])
+    X_WC = X_WE @ GELSIGHT.X_GC
+    along_W = X_WC.rotation().multiply([1.0, 0.0, 0.0])
+    X_WE_k = [RigidTransform(k * 0.012 * along_W) @ X_WE for k in range(3)]
+    edge_W = np.array([X_WC.multiply([x, 0.001, GELSIGHT.Z_c_m]) for x in (-0.005, 0.029)])
+    contacts = [Contact(p_W=X_WE_k[k].translation(), R_W=np.eye(3), edge=0, edges=(0,),
+                        pixel_rc=(0, k), kind="interior") for k in range(3)]
+    records = tuple(TouchRecord(
+        index=k, target_id=k, edge=0, label="interior", reason="force_threshold", force_N=6.0,
+        t_start_s=0, t_contact_s=0, t_end_s=0, wall_s=0, q=np.zeros(6),
+        X_WE=X_WE_k[k].GetAsMatrix4(), X_WF_target=X_WE_k[k].GetAsMatrix4(),
+        wrench_W=np.zeros(6), image=np.zeros((2, 2, 3), np.uint8), press_force_N=6.0)
+        for k in range(3))
+    K = webcam_K()
+    rows = (np.arange(GELSIGHT.image_height_px)[:, None] - K[1, 2]) / K[1, 1] * GELSIGHT.Z_c_m
+    free = np.broadcast_to(rows > 0.001, (GELSIGHT.image_height_px,
+                                          GELSIGHT.image_width_px)).copy()
+    empty = np.zeros_like(free)
+    results = TactileResults(tuple(TactileResult(k, empty, 0.0, free) for k in range(3)))
+
+    def report(edge_y_m):
+        plan = ContactPlan(contacts=contacts, edges={0: edge_W},
+                           edge_pixels={0: np.array([[0, 0], [0, 1], [0, 2]])},
+                           part_outline_W=_part_beside(X_WC, edge_y_m))
+        return make_report(plan, TouchLog(records), results, GELSIGHT.X_GC, None)
+
+    on_part = report(0.03)
+    assert not on_part.verdicts[0].rejected_paper and on_part.verdicts[0].empty_touches == 0
+    recon = on_part.reconstruction
+    assert recon.touches == 3 and len(recon.outline_W) > 0 and len(recon.centreline_W) == 0
+    # The wall at the surface the pad pressed, 57 % of the pad on it (8.25 of 14.5 mm across
+    # the wall, the margins included): 1.75 times the whole pad's depth.
+    share = 1.0 - (np.pad(free, round(GELSIGHT.pad_margin_m / GELSIGHT.pixel_m), mode="edge")
+                   .mean())
+    depth = GELSIGHT.press_depth_m(6.0, share)
+    assert depth == pytest.approx(14.5 / 8.25 * GELSIGHT.press_depth_m(6.0), rel=0.01)
+    gel_z = X_WC.translation()[2] - GELSIGHT.Z_c_m
+    assert np.median(recon.outline_W[:, 2]) == pytest.approx(gel_z + depth, abs=1e-9)
+    past_edge = report(0.001)
+    assert past_edge.verdicts[0].rejected_paper and past_edge.verdicts[0].empty_touches == 3
+    assert past_edge.reconstruction.touches == 0
+
+
+def test_inside_the_outline_is_within_every_side():
+    from drake_crack.planning.part_outline import inside_outline, segment_leaves_outline
+
+    square = np.array([[0.0, 0.0, 0.1], [0.2, 0.0, 0.1], [0.2, 0.1, 0.1], [0.0, 0.1, 0.1]])
+    points = np.array([[0.1, 0.05, 0.1], [0.25, 0.05, 0.1], [0.1, -0.01, 0.0], [0.0, 0.0, 0.1]])
+    np.testing.assert_array_equal(inside_outline(points, square), [True, False, False, True])
+    np.testing.assert_array_equal(inside_outline(points, square[::-1]), [True, False, False, True])
+    assert not inside_outline(points, np.zeros((0, 3))).any()
+    assert inside_outline(np.zeros((0, 3)), square).shape == (0,)
+    assert segment_leaves_outline(points[0], points[1], square)
+    assert not segment_leaves_outline(points[0], points[3], square)
+    assert not segment_leaves_outline(points[0], points[1], np.zeros((0, 3)))

@@ -17,7 +17,7 @@ from drake_crack.motion.touch_log import load_touches
 from drake_crack.scenario import PoseErrorConfig, WideGapConfig, load_scenario
 from drake_crack.station.info import station_info
 from drake_crack.station.station import MakeStation
-from drake_crack.tactile.reconstruction import reconstruct_touch
+from drake_crack.tactile.reconstruction import reconstruct_touch, supported_share
 # The network's modules are imported before any simulation runs: torchvision imported after a
 # Drake simulator has run in the same process crashes it.
 from drake_crack.tactile.segmenter import TactileSegmentation
@@ -265,7 +265,11 @@ def test_a_wide_gap_reconstructs_to_both_walls(wide_gap_run, label):
     mount. Calibrated, each wall lies within 0.2 mm of the true one (the finder's own error is
     0.03–0.05 mm); with the scenario's mount (0.1 mm, 0.1°) and arm (±0.1 mm) errors the view
     moves as a whole by up to their sum, 0.3 mm at the gel, and each wall lies within that and
-    the 0.2 mm (the errors' draw here moves it 0.17 mm)."""
+    the 0.2 mm (the errors' draw here moves it 0.17 mm). Over the gap the rims alone carry
+    the press, so the gel goes deeper than a whole-pad press of that force: with the depth
+    read for the share of the pad on the part (``supported_share``) the walls lie at the top
+    face's height (within 0.05 mm calibrated; the mount's and arm's errors move it by up to
+    their 0.2 mm and the 0.1 mm more), not 0.13–0.18 mm below it."""
     from drake_crack.station.gelsight import GELSIGHT
 
     records, reference, scenario, calibration_errors = wide_gap_run
@@ -275,9 +279,21 @@ def test_a_wide_gap_reconstructs_to_both_walls(wide_gap_run, label):
     mask = TactileSegmentation().segment(r.image, reference)
     # The network alone misses most of the gap; the finder's walls are what reconstruct.
     assert network_only.segment(r.image, reference).mean() < 0.5 * mask.mean()
+    share = supported_share(mask)
     touch = reconstruct_touch(mask, RigidTransform(r.X_WE), info.X_EC_believed,
-                              press_force_N=r.press_force_N)
+                              press_force_N=r.press_force_N, supported_share=share)
     p_S = np.array([info.X_WS.inverse().multiply(p) for p in touch.outline_W])
+    # Over the gap the rims carry the press: read as a whole-pad press its depth is too
+    # shallow, and the walls land below the top face by the difference.
+    whole_pad = reconstruct_touch(mask, RigidTransform(r.X_WE), info.X_EC_believed,
+                                  press_force_N=r.press_force_N)
+    below_m = (GELSIGHT.press_depth_m(r.press_force_N, share)
+               - GELSIGHT.press_depth_m(r.press_force_N))
+    assert below_m > 0.0001
+    height_m = np.median(p_S[:, 2])
+    assert abs(height_m) < (0.0003 if calibration_errors else 0.00005)
+    whole_pad_m = np.median([info.X_WS.inverse().multiply(p)[2] for p in whole_pad.outline_W])
+    assert whole_pad_m == pytest.approx(height_m - below_m, abs=3e-5)
     half_width_m = WIDE_GAP["cracks"][0]["width"] / 2
     tolerance_m = 0.0005 if calibration_errors else 0.0002
     assert np.all(np.abs(np.abs(p_S[:, 1]) - half_width_m) < tolerance_m)

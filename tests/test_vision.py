@@ -268,3 +268,68 @@ def test_learning_rate_is_a_plain_float_in_both_phases():
     config = TrainConfig(steps=100, warmup_steps=10)
     assert type(_learning_rate(config, 3)) is float and type(_learning_rate(config, 60)) is float
     assert _learning_rate(config, 99) < _learning_rate(config, 20) <= config.learning_rate
+
+
+def test_ignored_pixels_are_left_out_of_the_loss_and_draw_nothing_from_the_crops(tmp_path):
+    """A sample's ignored pixels (a tactile view past the part's edge) get IGNORE_INDEX in the
+    batch's labels, and the crops are those drawn without them: ignoring the crack pixels turns
+    exactly the crack labels into IGNORE_INDEX, plain crops and warped ones alike."""
+    from dataclasses import replace
+
+    from drake_crack.vision.data import IGNORE_INDEX
+    from drake_crack.vision.train import segmentation_loss
+
+    _tiny_folder(tmp_path)
+    samples = load_folder(tmp_path / "images", tmp_path / "masks")
+    ignoring = [replace(s, ignore=s.mask.copy()) for s in samples]
+    for crop in (CropConfig(size_px=64), REAL_CAMERA):
+        plain = CropSampler([samples], [1.0], crop, seed=4).batch(3, 16)
+        ignored = CropSampler([ignoring], [1.0], crop, seed=4).batch(3, 16)
+        assert torch.equal(plain.images, ignored.images)
+        assert (plain.labels == 1).any() and (ignored.labels == IGNORE_INDEX).any()
+        if crop is not REAL_CAMERA:
+            expected = torch.where(plain.labels == 1, IGNORE_INDEX, plain.labels)
+            assert torch.equal(ignored.labels, expected)
+            logits = torch.zeros(16, 2, 64, 64)
+            logits[:, 1] = 5.0                      # every pixel called crack
+            # The ignored crack pixels carry no loss: the background's alone is averaged.
+            loss = segmentation_loss(logits, ignored.labels, torch.tensor([1.0, 1.0]))
+            assert loss.item() == pytest.approx(
+                torch.nn.functional.softplus(torch.tensor(5.0)).item(), rel=1e-5)
+            assert segmentation_loss(logits, plain.labels, torch.tensor([1.0, 1.0])).item() < \
+                0.99 * loss.item()
+        else:
+            # Warped, the label is kept where it covers a quarter and the ignored pixels by
+            # nearest neighbour: the two differ only on the crack's outermost pixels.
+            crack = plain.labels == 1
+            assert (ignored.labels[crack] == IGNORE_INDEX).float().mean() > 0.6
+            assert not (ignored.labels[~crack] == IGNORE_INDEX).any()
+
+
+
+def test_validation_leaves_the_ignored_pixels_out_of_its_counts():
+    """``threshold_counts`` scores a sample's prediction with its ignored pixels set to no crack
+    (its label has none there): a model calling every pixel crack loses its false positives in
+    the ignored half, and nothing else changes."""
+    from dataclasses import replace
+
+    from drake_crack.vision.data import Sample
+    from drake_crack.vision.train import threshold_counts
+
+    class EverythingCrack(torch.nn.Module):
+        def forward(self, x):
+            logits = torch.zeros(x.shape[0], 2, *x.shape[2:])
+            logits[:, 1] = 4.0
+            return logits
+
+    mask = np.zeros((48, 64), bool)
+    mask[20:26, 8:40] = True
+    ignore = np.zeros_like(mask)
+    ignore[:, 48:] = True
+    sample = Sample("a", np.full((48, 64, 3), 128, np.uint8), mask)
+    whole, part = (threshold_counts(EverythingCrack(), [s], None, 1.0, 2.0)[0]
+                   for s in (sample, replace(sample, ignore=ignore)))
+    names = list(metrics.COUNT_NAMES)
+    tp, fp, fn = names.index("tp"), names.index("fp"), names.index("fn")
+    assert whole[tp] == part[tp] == mask.sum() and whole[fn] == part[fn] == 0
+    assert whole[fp] - part[fp] == ignore.sum()

@@ -221,6 +221,9 @@ def test_eval_tactile_renders_its_missing_held_out_set(tmp_path, capsys):
     assert result["test_images"] == 2
     assert not (tmp_path / "tactile" / "train").exists()
     assert 0.0 <= result["iou"] <= 1.0
+    # Scored on the part too: the true cracks all lie on it, so only the IoU can change.
+    assert result["on_part"]["tp_rate"] == result["tp_rate"]
+    assert result["on_part"]["iou"] >= result["iou"]
     with pytest.raises(DatasetError, match=r"--data .*tactile/test: holds images/.*e\.g\. "):
         evaluate_tactile(data_dir=tmp_path / "tactile" / "test", out_dir=None, dataset=small)
     assert not (tmp_path / "tactile" / "test" / "test").exists()
@@ -245,3 +248,29 @@ def test_every_shipped_model_card_states_its_files_thresholds():
         stored = [config.threshold] + ([config.rendered_threshold]
                                        if config.rendered_threshold is not None else [])
         assert stated == pytest.approx(stored), path.name
+
+
+def test_a_source_ignores_the_view_past_the_part_only_when_asked(tmp_path):
+    """``ignore_off_part`` reads the data set's parts/ into each sample's ignored pixels; without
+    it the masks' labels stand; asked of a data set without parts/, or with one image's missing,
+    a one-line error naming the source and folder, or the file."""
+    from dataclasses import replace
+
+    from drake_crack.vision.train import DataSource, load_source
+
+    root = labelled_folder(tmp_path / "set")
+    source = DataSource(name="edges", data_dir=str(root), ignore_off_part=True)
+    with pytest.raises(DatasetError, match=r"source edges: ignore_off_part needs .*set/parts"):
+        load_source(source)
+    (root / "parts").mkdir()
+    for mask in (root / "masks").iterdir():
+        part = np.full((72, 90), 255, np.uint8)
+        part[:, 60:] = 0
+        cv2.imwrite(str(root / "parts" / mask.name), part)
+    samples = load_source(source)
+    assert all(s.ignore is not None and s.ignore[:, 60:].all() and not s.ignore[:, :60].any()
+               for s in samples)
+    assert all(s.ignore is None for s in load_source(replace(source, ignore_off_part=False)))
+    (root / "parts" / "img03.png").unlink()
+    with pytest.raises(DatasetError, match=r"parts/img03\.png: missing .*make-dataset"):
+        load_source(source)

@@ -11,7 +11,7 @@ from drake_crack.station.gelsight_variation import (SensorVariationConfig, diffe
                                                     draw_frame, draw_unit, reference_frame,
                                                     render_varied)
 from drake_crack.tactile.rims import rims_of_lines, same_line
-from drake_crack.tactile.wide_gap import wide_gap_mask, with_wide_gaps
+from drake_crack.tactile.wide_gap import find_wide_gaps, wide_gap_mask, with_wide_gaps
 
 PRESS_M = 0.0003                      # a 5–8 N press indents the gel about this much
 RENDERER = TactileRenderer()
@@ -79,6 +79,24 @@ def test_a_gap_the_network_sees_a_part_edge_and_a_flat_press_give_no_gap():
     narrow = _strip(0.0, 0.002, 0.2)
     for untouched in (narrow, *_part_edges(), np.zeros_like(narrow)):
         assert not wide_gap_mask(_frame(untouched), WideGapConfig()).any()
+
+
+def test_flat_gel_beside_one_wall_is_kept_apart_grown_to_its_wall():
+    """A part's edge, its corner and a gap with one wall in view are each found as flat gel the
+    gel falls into from one side (``WideGaps.one_wall``), not as a gap: the picture alone
+    cannot tell them apart (the part's outline does, ``tactile.reconstruction.one_wall_gaps``).
+    Each covers its untouched gel, its wall within the gaps' 0.2 mm; a flat press, the ridge
+    beside two cracks and a 2 mm crack give none."""
+    for untouched in _part_edges():
+        found = find_wide_gaps(_frame(untouched), WideGapConfig())
+        assert not found.gaps.any()
+        assert _iou(found.one_wall, untouched) > 0.95
+        wall_px = np.abs(found.one_wall.astype(int) - untouched.astype(int)).sum(axis=0)
+        assert np.median(wall_px) * GELSIGHT.pixel_m < 0.0002
+    narrow = _strip(0.0, 0.002, 0.2)
+    two_cracks = _strip(-0.003, 0.0015, 0.1) | _strip(0.003, 0.0015, 0.1)
+    for untouched in (np.zeros_like(narrow), two_cracks, narrow):
+        assert not find_wide_gaps(_frame(untouched), WideGapConfig()).one_wall.any()
 
 
 def test_the_ridge_between_two_cracks_and_a_raised_strip_are_not_a_gap():

@@ -50,7 +50,8 @@ from drake_crack.station.capture import capture_rgbd
 from drake_crack.station.info import StationInfo, station_info
 from drake_crack.station.station import MakeStation, connect_arm
 from drake_crack.structures.spec import resolve_spec
-from drake_crack.tactile.reconstruction import Reconstruction, merge, reconstruct_touch
+from drake_crack.tactile.reconstruction import (Reconstruction, merge, reconstruct_touch,
+                                                supported_share)
 from drake_crack.tactile.cracks import crack_record, cracks_geojson, find_cracks
 from drake_crack.tactile.rejection import RejectionParams
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
@@ -256,11 +257,12 @@ def run_passive(scenario: Scenario, out: Path, tactile_weights, limit_s: float) 
     threshold = RejectionParams().min_area_fraction
     touches = []
     for record in (r for r in log.records if r.captured):
-        mask = segmentation.segment(record.image, reference)
+        mask, one_wall = segmentation.segment_with_one_wall(record.image, reference)
         if mask.mean() >= threshold:           # a touch that felt no crack adds nothing
             touches.append(reconstruct_touch(mask, RigidTransform(record.X_WE),
                                              info.X_EC_believed,
-                                             press_force_N=record.press_force_N))
+                                             press_force_N=record.press_force_N,
+                                             supported_share=supported_share(mask, one_wall)))
     return {"wall_s": wall, "robot_s": context.get_time(), "log": log,
             "reconstruction": passive_reconstruction(touches, info.X_WS, spec.size_m)}
 

@@ -81,18 +81,24 @@ def distance_to_outline(points_W: np.ndarray, outline_W: np.ndarray
     return gap[np.arange(len(q)), side], direction
 
 
+def inside_outline(points_W: np.ndarray, outline_W: np.ndarray) -> np.ndarray:
+    """(N,) bool: whether each world point (N, 3) lies within the top face's outline (seen
+    from above; the outline is convex, a rectangle). No outline: none does."""
+    points_W = np.asarray(points_W, float).reshape(-1, 3)
+    if len(outline_W) < 3:
+        return np.zeros(len(points_W), bool)
+    a = np.asarray(outline_W, float)[:, :2]
+    d = np.roll(a, -1, axis=0) - a
+    q = points_W[:, None, :2] - a[None]
+    cross = d[None, :, 0] * q[..., 1] - d[None, :, 1] * q[..., 0]
+    # Inside a convex polygon a point lies on the same side of every side.
+    return (cross >= 0).all(axis=1) | (cross <= 0).all(axis=1)
+
+
 def segment_leaves_outline(p_a_W: np.ndarray, p_b_W: np.ndarray, outline_W: np.ndarray) -> bool:
     """Whether the segment between two world points leaves the top face's outline (seen from
     above). The outline is convex (a rectangle), so the segment stays on the face exactly when
     both ends do. No outline (nothing to test against): False."""
     if len(outline_W) < 3:
         return False
-    a = np.asarray(outline_W, float)[:, :2]
-    d = np.roll(a, -1, axis=0) - a
-    for p in (p_a_W, p_b_W):
-        q = np.asarray(p, float)[:2] - a
-        cross = d[:, 0] * q[:, 1] - d[:, 1] * q[:, 0]
-        # Inside a convex polygon the point lies on the same side of every side.
-        if not ((cross >= 0).all() or (cross <= 0).all()):
-            return True
-    return False
+    return not inside_outline(np.array([p_a_W, p_b_W], float), outline_W).all()

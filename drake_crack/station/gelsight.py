@@ -87,11 +87,18 @@ class GelSightGeometry:
         return (self.view_width_m + 2 * self.pad_margin_m,
                 self.view_height_m + 2 * self.pad_margin_m)
 
-    def press_depth_m(self, press_force_N: float) -> float:
+    def press_depth_m(self, press_force_N: float, supported_share: float = 1.0) -> float:
         """The gel's indentation for a press force, from its calibrated stiffness; never negative
-        and never more than the gel."""
-        return float(np.clip(press_force_N / self.gel_stiffness_N_per_m, 0.0,
-                             self.gel_thickness_m))
+        and never more than the gel. The stiffness is a flat press's, the whole pad on the
+        surface; the gel's pressure grows with its own indentation where it rests (a thin
+        elastic layer, as the simulated hydroelastic gel: ``tests/test_station.py``), so where
+        only ``supported_share`` (0–1] of the pad rests on the surface — the rest over a gap or
+        past the part's edge — the same force presses it 1/share as deep. A real gel spreads
+        its load sideways somewhat, so there this is a model."""
+        if not 0.0 < supported_share <= 1.0:
+            raise ValueError(f"supported_share: must be in (0, 1], got {supported_share}")
+        return float(np.clip(press_force_N / (self.gel_stiffness_N_per_m * supported_share),
+                             0.0, self.gel_thickness_m))
 
     @property
     def pixel_m(self) -> float:

@@ -16,6 +16,12 @@ Ground truth: the real cracks' gap regions, projected into the webcam image from
 pose at the pressed surface's depth — what the webcam sees, the same perspective the image
 synthesis applies. Each image's no-contact reference frame (the same sensor, the pad in the air)
 goes to ``references/``, for models that read a frame against it (``model.input: difference``).
+``parts/`` holds where the view sees the part's top face (``part_mask``): past the part's edge the
+gel hangs free exactly as over a crack whose other wall is out of view, so the frame alone cannot
+tell the two apart (the inspection tells them apart by the part's outline,
+``tactile.reconstructor``); ``eval tactile`` scores the network on the part too, and training
+can leave those pixels out (``DataSource.ignore_off_part``). A data set rendered before
+``parts/`` existed gets them from its meta on the next ``make-dataset`` run (nothing re-rendered).
 """
 
 from __future__ import annotations
@@ -31,7 +37,8 @@ from pydrake.math import RigidTransform, RollPitchYaw, RotationMatrix
 
 from drake_crack.motion.passive_scan import PassiveScanParams, passive_targets
 from drake_crack.scenario import load_scenario
-from drake_crack.station.gelsight import GELSIGHT, webcam_K
+from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
+from drake_crack.station.info import X_WS as structure_X_WS
 from drake_crack.geometry import polygon_mask
 from drake_crack.structures.spec import RandomSpecRanges, load_spec, random_spec, spec_files
 from drake_crack.sweep import run_jobs
@@ -77,6 +84,40 @@ VARIED = TactileDatasetParams(
     variation=SensorVariationConfig(), tilt_deg=3.0)
 
 
+def webcam_pose(X_WF: RigidTransform, geometry: GelSightGeometry = GELSIGHT) -> RigidTransform:
+    """The webcam's pose X_WC for the pad face at X_WF (the truly mounted pad: the probe puts the
+    face exactly there)."""
+    return X_WF @ geometry.X_GF.inverse() @ geometry.X_GC
+
+
+def part_mask(X_CS: RigidTransform, K: np.ndarray, shape: tuple[int, int],
+              size_m: tuple[float, ...]) -> np.ndarray:
+    """The webcam pixels that see the part's top face (the box's top, centred on S, ``size_m``
+    its x and y extent in metres); the rest of the view hangs past the part's edge."""
+    sx, sy = size_m[0] / 2, size_m[1] / 2
+    return polygon_mask([{"exterior": [[-sx, -sy], [sx, -sy], [sx, sy], [-sx, sy]],
+                          "interiors": []}], X_CS, K, shape)
+
+
+def _write_part(folder: Path, stem: str, part: np.ndarray) -> None:
+    (folder / "parts").mkdir(parents=True, exist_ok=True)
+    tmp = folder / "parts" / f"{stem}.tmp.png"
+    cv2.imwrite(str(tmp), part.astype(np.uint8) * 255)
+    os.replace(tmp, folder / "parts" / f"{stem}.png")
+
+
+def _add_part_masks(folder: Path, seed: int, X_WS: RigidTransform, size_m,
+                    geometry: GelSightGeometry) -> None:
+    """``parts/`` for structure ``seed``'s images that lack one, from their meta's pad pose."""
+    K = webcam_K(geometry)
+    shape = (geometry.image_height_px, geometry.image_width_px)
+    for meta_path in sorted((folder / "meta").glob(f"{seed}_*.json")):
+        if not (folder / "parts" / f"{meta_path.stem}.png").exists():
+            X_WF = RigidTransform(np.array(json.loads(meta_path.read_text())["X_WF"]))
+            X_CS = webcam_pose(X_WF, geometry).inverse() @ X_WS
+            _write_part(folder, meta_path.stem, part_mask(X_CS, K, shape, size_m))
+
+
 def _write(folder: Path, stem: str, image: np.ndarray, mask: np.ndarray, meta: dict,
            reference: np.ndarray) -> None:
     for sub in ("images", "masks", "meta", "references"):
@@ -102,15 +143,28 @@ def _split(k: int, params: TactileDatasetParams, n_specs: int) -> str:
     return "train" if k - params.structures < round(n_specs * params.train_fraction) else "test"
 
 
+def _scenario(seed: int, spec_path: Path):
+    scenario = load_scenario()
+    scenario.random_seed = seed
+    scenario.structure.spec = str(spec_path)
+    return scenario
+
+
 def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
                            renderer: TactileRenderer) -> int:
     """All touches of structure ``k`` (past ``params.structures``: the folder's specs in sorted
-    order); returns how many were kept. Skips a finished structure."""
+    order); returns how many were kept. A finished structure is not rendered again; its images
+    only get the ``parts/`` they lack."""
     seed = FIRST_SEED + k
     specs = _spec_files(params)
     folder = out / _split(k, params, len(specs))
     done_marker = out / "done" / f"{seed}"
     if done_marker.exists():
+        spec_path = (out / "specs" / f"{seed}.yaml" if k < params.structures
+                     else specs[k - params.structures].resolve())
+        spec = load_spec(spec_path)
+        X_WS = structure_X_WS(_scenario(seed, spec_path), spec.thickness_m)
+        _add_part_masks(folder, seed, X_WS, spec.size_m, renderer.geometry)
         return int(done_marker.read_text())
     if k < params.structures:
         spec = random_spec(seed, name=f"t{seed}", ranges=params.ranges)
@@ -120,10 +174,7 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
     else:
         spec_path = specs[k - params.structures].resolve()
         spec = load_spec(spec_path)
-    scenario = load_scenario()
-    scenario.random_seed = seed
-    scenario.structure.spec = str(spec_path)
-    probe = KinematicProbe(scenario)
+    probe = KinematicProbe(_scenario(seed, spec_path))
     gt = probe.info.structure.load_ground_truth()
     gaps = [{"exterior": r["exterior"], "interiors": r["interiors"]} for r in gt["gap_regions"]]
     rng = np.random.default_rng([seed, 0x7AC])
@@ -186,6 +237,7 @@ def make_structure_touches(out: Path, k: int, params: TactileDatasetParams,
         meta.update(markers=bool(len(unit.markers_px)), dent=unit.dent is not None,
                     jpeg_quality=frame.jpeg_quality, exposure=frame.exposure)
         _write(folder, f"{seed}_{i:03d}", image, mask, meta, reference)
+    _add_part_masks(folder, seed, probe.info.X_WS, spec.size_m, renderer.geometry)
     kept = len(chosen)
     done_marker.parent.mkdir(parents=True, exist_ok=True)
     done_marker.write_text(str(kept))

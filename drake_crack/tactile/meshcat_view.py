@@ -25,7 +25,7 @@ from pydrake.systems.framework import LeafSystem
 from drake_crack.motion.touch_log import TouchLog
 from drake_crack.planning.contacts import ContactPlan
 from drake_crack.station.gelsight import GELSIGHT
-from drake_crack.tactile.reconstruction import pixels_to_webcam
+from drake_crack.tactile.reconstruction import pixels_to_webcam, supported_share
 from drake_crack.tactile.reconstructor import TactileReport
 from drake_crack.tactile.rejection import RejectionParams
 from drake_crack.tactile.segmenter import TactileResults
@@ -114,7 +114,8 @@ class InspectionView(LeafSystem):
             pixels = np.argwhere(result.mask[::step, ::step]).astype(float) * step
             X_WC = RigidTransform(record.X_WE) @ X_EC
             points = X_WC.multiply(pixels_to_webcam(
-                pixels, depth_m=GELSIGHT.press_depth_m(record.press_force_N)).T).T
+                pixels, depth_m=GELSIGHT.press_depth_m(
+                    record.press_force_N, supported_share(result.mask, result.one_wall))).T).T
             if len(points):
                 cloud = PointCloud(len(points))
                 cloud.mutable_xyzs()[:] = (points + [0.0, 0.0, LIFT_M]).T

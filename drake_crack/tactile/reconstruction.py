@@ -5,7 +5,10 @@ plane in front of the webcam: P_C = Z · K⁻¹ [u, v, 1]. The paper takes Z = Z
 gel; but a press pushes the gel in by δ, and the surface touched lies at Z_c − δ — with δ ≈ 0.3 mm
 at 5–8 N that is the largest error of the flat-gel model (in depth, and a 1.5 % magnification
 sideways). So δ is estimated from the press force at the capture and the gel's calibrated
-stiffness (``GelSightGeometry.gel_stiffness_N_per_m``), and Z = Z_c − δ. It goes to the world
+stiffness (``GelSightGeometry.gel_stiffness_N_per_m``), for the share of the pad that rests on
+the surface (``supported_share``: over a gap only the rims carry the force, and the gel goes
+deeper — 0.2–0.5 mm more over a 5–8 mm gap, which put the walls that far below the top face),
+and Z = Z_c − δ. It goes to the world
 through the touch's measured flange pose and the believed webcam mounting:
 P_W = X_WE · X_EC · P_C.
 
@@ -23,7 +26,10 @@ a crack runs off the part, its region and the network's marks along the edge's r
 the edge is also found where the touch felt it (``felt_part_edge``: the straight rim across the
 view near that outline) and the mask is cut there (``clip_beyond_edge``). A
 region felt by one touch that another touch pressed and did not feel is the network's, not the
-structure's (``drop_contradicted_regions``). Pure functions.
+structure's (``drop_contradicted_regions``). Flat gel beside one wall only
+(``tactile.wide_gap``) is a gap wider than the view where it lies on the part away from that
+outline (``one_wall_gaps``), the part's edge elsewhere; such a region gives its wall, and no
+centreline or width (the gap's middle is out of view). Pure functions.
 """
 
 from __future__ import annotations
@@ -35,7 +41,7 @@ import numpy as np
 from pydrake.math import RigidTransform
 from scipy.spatial import cKDTree
 
-from drake_crack.planning.part_outline import distance_to_outline
+from drake_crack.planning.part_outline import distance_to_outline, inside_outline
 from drake_crack.regions import region_centreline, region_outline
 from drake_crack.skeleton import skeleton_graph
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
@@ -54,6 +60,10 @@ JUNCTION_REACH = 2.0
 # many pixels each way (0.35 mm): long enough to see past a pixel staircase, short enough to
 # follow a crack's bends.
 TANGENT_WINDOW_PX = 8
+# A touch's supported share is read off its crack mask, which marks the rims round a gap too;
+# under this share (a view three-quarters over a gap) it says more of the mask than of the gel,
+# and the depth is pushed no deeper.
+MIN_SUPPORTED_SHARE = 0.25
 
 
 @dataclass
@@ -180,18 +190,58 @@ def clip_beyond_edge(mask: np.ndarray, edge: tuple[float, float, float], margin_
     return np.asarray(mask, bool) & (cols * c + rows * s - rho > margin_px)
 
 
+def supported_share(mask: np.ndarray, one_wall: np.ndarray | None = None,
+                    geometry: GelSightGeometry = GELSIGHT) -> float:
+    """The share of the pad resting on the surface (``press_depth_m``), read off a touch's
+    view as segmented: all but its crack ``mask`` and ``one_wall`` regions (the gel over a
+    crack, a gap or past the part's edge; over a narrow crack the mask's rims rest on the part,
+    so it reads a little low). The pad reaches ``pad_margin_m`` past the view on every side,
+    unseen; there each border pixel of the view is carried straight on (a gap across the view
+    goes on across the margins, the rims beside it rest on the part). At least
+    ``MIN_SUPPORTED_SHARE``."""
+    unsupported = np.asarray(mask, bool)
+    if one_wall is not None:
+        unsupported = unsupported | one_wall
+    margin_px = int(round(geometry.pad_margin_m / geometry.pixel_m))
+    share = 1.0 - float(np.pad(unsupported, margin_px, mode="edge").mean())
+    return max(share, MIN_SUPPORTED_SHARE)
+
+
+def one_wall_gaps(one_wall: np.ndarray, X_WC: RigidTransform, depth_m: float,
+                  part_outline_W: np.ndarray, band_m: float,
+                  geometry: GelSightGeometry = GELSIGHT) -> np.ndarray:
+    """The regions of ``one_wall`` (flat gel the gel falls into from one side only,
+    ``tactile.wide_gap.WideGaps.one_wall``) that are gaps: every point of the region on the part
+    (inside ``part_outline_W``, the top face as the camera saw it) and farther than ``band_m``
+    from its outline. The others are the gel hanging past the part's edge."""
+    one_wall = np.asarray(one_wall, bool)
+    kept = np.zeros_like(one_wall)
+    if len(part_outline_W) < 3 or not one_wall.any():
+        return kept
+    R, p = X_WC.rotation().matrix(), X_WC.translation()
+    count, labels = cv2.connectedComponents(one_wall.astype(np.uint8), connectivity=8)
+    for label in range(1, count):
+        region = labels == label
+        points_W = pixels_to_webcam(np.argwhere(region).astype(float), geometry, depth_m) @ R.T + p
+        gap, _ = distance_to_outline(points_W, part_outline_W)
+        if inside_outline(points_W, part_outline_W).all() and gap.min() > band_m:
+            kept |= region
+    return kept
+
+
 def crack_regions(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransform,
                   geometry: GelSightGeometry = GELSIGHT, press_force_N: float = 0.0,
                   near_W: np.ndarray | None = None, association_m: float = 0.003,
                   part_outline_W: np.ndarray | None = None, edge_band_m: float = 0.004,
-                  edge_parallel_deg: float = 20.0) -> np.ndarray:
+                  edge_parallel_deg: float = 20.0, supported_share: float = 1.0) -> np.ndarray:
     """The tactile mask's regions that are cracks: not speckle (``MIN_REGION_PX``), within
     ``association_m`` of ``near_W`` (N, 3; the visual edges the touch checks, None: any) and not
     lying along ``part_outline_W`` (K, 3; the part's top face as the camera saw it, None or
-    empty: no test; ``lies_along_outline``)."""
+    empty: no test; ``lies_along_outline``). ``supported_share``: of the pad on the surface,
+    for its depth (``supported_share``)."""
     mask = np.asarray(mask, bool)
     X_WC = X_WE @ X_EC
-    depth = geometry.press_depth_m(press_force_N)
+    depth = geometry.press_depth_m(press_force_N, supported_share)
     R, p = X_WC.rotation().matrix(), X_WC.translation()
     count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), 8)
     keep = np.zeros(count, bool)
@@ -304,14 +354,19 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
                       geometry: GelSightGeometry = GELSIGHT,
                       press_force_N: float = 0.0, near_W: np.ndarray | None = None,
                       association_m: float = 0.003, part_outline_W: np.ndarray | None = None,
-                      edge_band_m: float = 0.004, edge_parallel_deg: float = 20.0
+                      edge_band_m: float = 0.004, edge_parallel_deg: float = 20.0,
+                      one_wall: np.ndarray | None = None, supported_share: float = 1.0
                       ) -> TouchReconstruction:
     """One touch, from its ``crack_regions``; ``press_force_N`` = 0 is the paper's model
-    (points on the undeformed gel)."""
+    (points on the undeformed gel), ``supported_share`` the share of the pad on the surface
+    (``supported_share``). The mask's pixels in ``one_wall`` (``one_wall_gaps``: a gap one wall
+    of which is out of view) give their wall but no centreline or width: the gap's middle is not
+    in view."""
     mask = crack_regions(mask, X_WE, X_EC, geometry, press_force_N, near_W, association_m,
-                         part_outline_W, edge_band_m, edge_parallel_deg)
+                         part_outline_W, edge_band_m, edge_parallel_deg, supported_share)
+    measured = mask if one_wall is None else mask & ~np.asarray(one_wall, bool)
     X_WC = X_WE @ X_EC
-    depth = geometry.press_depth_m(press_force_N)
+    depth = geometry.press_depth_m(press_force_N, supported_share)
     R, p = X_WC.rotation().matrix(), X_WC.translation()
     to_world = lambda pc: pc @ R.T + p  # noqa: E731 - a two-line transform
     h, w = mask.shape
@@ -325,9 +380,9 @@ def reconstruct_touch(mask: np.ndarray, X_WE: RigidTransform, X_EC: RigidTransfo
     boundary = np.argwhere(region_outline(mask)).astype(float)   # (row, col)
     # Outside the view counts as crack here too: a crack crossing the view's border is not
     # narrower there.
-    distance = cv2.distanceTransform(np.pad(mask, 1, constant_values=1).astype(np.uint8),
+    distance = cv2.distanceTransform(np.pad(measured, 1, constant_values=1).astype(np.uint8),
                                      cv2.DIST_L2, 5)[1:-1, 1:-1]
-    skeleton = region_centreline(mask)
+    skeleton = region_centreline(measured)
     rows, cols = np.nonzero(skeleton)
     pixel_m = geometry.pixel_m * (1 - depth / geometry.Z_c_m)
     width = 2.0 * distance[rows, cols] * pixel_m

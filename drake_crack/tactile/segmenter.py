@@ -22,7 +22,7 @@ from drake_crack.motion.touch_log import TouchLog
 from drake_crack.paths import MODELS_DIR
 from drake_crack.scenario import WideGapConfig
 from drake_crack.station.gelsight_variation import difference_image
-from drake_crack.tactile.wide_gap import wide_gap_mask, with_wide_gaps
+from drake_crack.tactile.wide_gap import find_wide_gaps, with_wide_gaps
 from drake_crack.vision.errors import WeightsError
 from drake_crack.vision.model import (InferenceNetwork, load_weights, predict_probability,
                                       resolve_precision)
@@ -35,6 +35,10 @@ class TactileResult:
     index: int                       # the touch record's index
     mask: np.ndarray                 # (H, W) bool
     crack_fraction: float            # share of the image predicted crack
+    # (H, W) bool: flat gel the gel falls into from one side only, which the network may mark
+    # too (``tactile.wide_gap.WideGaps.one_wall``) — a part's edge, or a gap one wall of which
+    # is out of view; the reconstructor tells them apart by the part's outline. None: none.
+    one_wall: np.ndarray | None = None
 
 
 @dataclass(frozen=True)
@@ -69,10 +73,16 @@ class TactileSegmentation:
         self.wide_gaps = wide_gaps if wide_gaps is not None else WideGapConfig()
 
     def segment(self, image: np.ndarray, reference: np.ndarray | None = None) -> np.ndarray:
-        """The crack mask of one frame: the network's, and the gaps wider than it sees
-        (``tactile.wide_gap``, ``wide_gaps``). ``reference``, the sensor's no-contact frame, is
-        needed by a model whose card says ``input: difference``; given, the gaps are read
-        against it too (a real sensor's marker dots, wear and shading cancel)."""
+        """The crack mask of one frame (``segment_with_one_wall``'s first)."""
+        return self.segment_with_one_wall(image, reference)[0]
+
+    def segment_with_one_wall(self, image: np.ndarray, reference: np.ndarray | None = None
+                              ) -> tuple[np.ndarray, np.ndarray]:
+        """The crack mask of one frame — the network's, and the gaps wider than it sees
+        (``tactile.wide_gap``, ``wide_gaps``) — and the flat gel beside one wall only
+        (``WideGaps.one_wall``). ``reference``, the sensor's no-contact frame, is needed by a
+        model whose card says ``input: difference``; given, the gaps are read against it too (a
+        real sensor's marker dots, wear and shading cancel)."""
         difference = None if reference is None else difference_image(image, reference)
         if self.input == "difference" and difference is None:
             raise WeightsError(f"{self.weights.name}: reads difference images (its card: "
@@ -81,8 +91,8 @@ class TactileSegmentation:
         network_input = difference if self.input == "difference" else image
         probability = predict_probability(self.network, network_input, self.autocast,
                                           self.input_scale)
-        gaps = wide_gap_mask(image if difference is None else difference, self.wide_gaps)
-        return with_wide_gaps(probability > self.threshold, gaps)
+        found = find_wide_gaps(image if difference is None else difference, self.wide_gaps)
+        return with_wide_gaps(probability > self.threshold, found.gaps), found.one_wall
 
 
 class TactileCrackSegmenter(LeafSystem):
@@ -129,9 +139,10 @@ class TactileCrackSegmenter(LeafSystem):
 
     def _segment(self, index: int, image: np.ndarray,
                  reference: np.ndarray | None) -> TactileResult:
-        mask = self._segmentation.segment(image, reference)
+        mask, one_wall = self._segmentation.segment_with_one_wall(image, reference)
         mask.setflags(write=False)
-        return TactileResult(index, mask, float(mask.mean()))
+        one_wall.setflags(write=False)
+        return TactileResult(index, mask, float(mask.mean()), one_wall if one_wall.any() else None)
 
     def _warm_up(self, context, state) -> None:
         blank = np.zeros(self._frame_shape, np.uint8)

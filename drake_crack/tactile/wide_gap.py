@@ -26,18 +26,23 @@ stretch by stretch along the rim); the mask is the region grown to it. A gap the
 already covers by half fills the holes of its mask; any other replaces what the network marked
 along it (``with_wide_gaps``).
 
-Simplified: a gap one wall of which lies outside the view is not found (it reads as a part's
-edge); a region leaking through a break in its rim into the part beside it is read with the
+A region the gel falls into from one side only is kept apart (``WideGaps.one_wall``): the frame
+alone cannot tell a part's edge from a gap one wall of which lies outside the view (wider than
+the view, or the pad set along one wall), so the inspection decides by the part's outline
+(``tactile.reconstructor``: one lying on the part, away from its outline, is a gap).
+
+Simplified: a region leaking through a break in its rim into the part beside it is read with the
 part's rims and not taken; forks of wide gaps are not tested. The gel's wrap over the edge
 (``TactileRenderParams.elastomer_blur_px``) is not modelled back; the walls' band
 (``WALL_BAND_PX``) is set so that they fall on the renderer's. On hardware the photometric
 model is the simulated sensor's, since a sign is all it gives; a sensor whose LEDs sit elsewhere
-would need its own ``colour_per_gradient`` (``wide_gap_mask`` takes one; the segmenter passes
+would need its own ``colour_per_gradient`` (``find_wide_gaps`` takes one; the segmenter passes
 none). Pure functions.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from functools import cache
 
 import cv2
@@ -158,11 +163,22 @@ def _with_small_holes(region: np.ndarray) -> np.ndarray:
     return np.where(small[labels], 1, region).astype(np.uint8)
 
 
+@dataclass(frozen=True)
+class WideGaps:
+    """(H, W) bool masks of one frame: ``gaps`` with walls on opposite sides, ``one_wall`` the
+    flat gel the gel falls into from one side only (a part's edge, or a gap one wall of which
+    lies outside the view), each grown to its walls."""
+
+    gaps: np.ndarray
+    one_wall: np.ndarray
+
+
 def gap_region(region: np.ndarray, rims: np.ndarray, slope: np.ndarray, min_width_px: float
-               ) -> np.ndarray | None:
+               ) -> tuple[np.ndarray, bool] | None:
     """The gap (bool, ``region``'s shape) a region of flat gel (uint8) bounded by ``rims`` is,
-    grown to its walls — or None where the gel does not fall into it from opposite sides
-    (``MIN_FALLING_SHARE``, ``MAX_ONE_SIDEDNESS``) or it is narrower than ``min_width_px``."""
+    grown to its walls, and whether the gel falls into it from opposite sides
+    (``MAX_ONE_SIDEDNESS``) — or None where the gel does not fall into it
+    (``MIN_FALLING_SHARE``) or it is narrower than ``min_width_px``."""
     filled = _with_small_holes(region)
     inside = cv2.distanceTransform(filled, cv2.DIST_L2, 5)
     outside = cv2.distanceTransform(1 - filled, cv2.DIST_L2, 5)
@@ -177,9 +193,7 @@ def gap_region(region: np.ndarray, rims: np.ndarray, slope: np.ndarray, min_widt
     if -rise.sum() < MIN_FALLING_SHARE * np.abs(rise).sum():
         return None
     fall = np.maximum(-rise, 0.0)
-    one_sided = np.hypot(fall @ into_col, fall @ into_row) / fall.sum()
-    if one_sided > MAX_ONE_SIDEDNESS:
-        return None
+    two_sided = np.hypot(fall @ into_col, fall @ into_row) / fall.sum() <= MAX_ONE_SIDEDNESS
     wall_px = float(fall @ outside[band] / fall.sum())
     if 2.0 * (float(inside.max()) + wall_px) < min_width_px:
         return None
@@ -196,19 +210,26 @@ def gap_region(region: np.ndarray, rims: np.ndarray, slope: np.ndarray, min_widt
     gap = ((filled > 0) | (outside <= local_px)).astype(np.float32)
     # Its edge smoothed: a pixel-ragged edge would grow skeleton spurs, each measuring a width
     # of a few pixels (``tactile.reconstruction``).
-    return cv2.GaussianBlur(gap, (0, 0), EDGE_SMOOTHING_PX) > 0.5
+    return cv2.GaussianBlur(gap, (0, 0), EDGE_SMOOTHING_PX) > 0.5, bool(two_sided)
 
 
 def wide_gap_mask(image: np.ndarray, config: WideGapConfig,
                   colour_per_gradient: np.ndarray | None = None,
                   geometry: GelSightGeometry = GELSIGHT) -> np.ndarray:
-    """(H, W) bool: the wide gaps (``gap_region``) a tactile frame shows — uint8 RGB, the frame
-    itself or its ``difference_image`` against the sensor's reference (the better read) — empty
-    when ``config.enabled`` is false or none is there."""
+    """(H, W) bool: the wide gaps with walls on opposite sides (``find_wide_gaps``)."""
+    return find_wide_gaps(image, config, colour_per_gradient, geometry).gaps
+
+
+def find_wide_gaps(image: np.ndarray, config: WideGapConfig,
+              colour_per_gradient: np.ndarray | None = None,
+              geometry: GelSightGeometry = GELSIGHT) -> WideGaps:
+    """The wide gaps (``gap_region``) a tactile frame shows — uint8 RGB, the frame itself or its
+    ``difference_image`` against the sensor's reference (the better read) — empty when
+    ``config.enabled`` is false or none is there."""
     shape = image.shape[:2]
-    mask = np.zeros(shape, bool)
+    mask, one_wall = np.zeros(shape, bool), np.zeros(shape, bool)
     if not config.enabled:
-        return mask
+        return WideGaps(mask, one_wall)
     model = simulated_colour_per_gradient() if colour_per_gradient is None else colour_per_gradient
     picture = cv2.GaussianBlur(np.asarray(image, np.float32), (0, 0), NOISE_SIGMA_PX)
     markers = marker_pixels(picture)
@@ -235,14 +256,14 @@ def wide_gap_mask(image: np.ndarray, config: WideGapConfig,
         r0, r1 = max(y - margin, 0), min(y + h + margin, shape[0])
         c0, c1 = max(x - margin, 0), min(x + w + margin, shape[1])
         region = (labels[r0:r1, c0:c1] == label).astype(np.uint8)
-        gap = gap_region(region, rims[r0:r1, c0:c1], slope[r0:r1, c0:c1], min_width_px)
-        if gap is not None:
-            mask[r0:r1, c0:c1] |= gap
-    return mask
+        found = gap_region(region, rims[r0:r1, c0:c1], slope[r0:r1, c0:c1], min_width_px)
+        if found is not None:
+            (mask if found[1] else one_wall)[r0:r1, c0:c1] |= found[0]
+    return WideGaps(mask, one_wall & ~mask)
 
 
 def with_wide_gaps(network_mask: np.ndarray, gaps: np.ndarray) -> np.ndarray:
-    """The network's crack mask with the wide ``gaps`` (``wide_gap_mask``). A gap the network
+    """The network's crack mask with the wide ``gaps`` (``find_wide_gaps``). A gap the network
     already covers (``NETWORK_SEES_SHARE``: a gap near the top of its training widths) is added to
     its mask, which fills the holes it left where the flat gel looks like part and keeps its own
     edges; any other gap takes the place of what the network marked within ``REPLACE_NEAR_PX`` of

@@ -23,11 +23,23 @@ ROI_MARGIN_PX = 48
 LABEL_COVERAGE = 0.25
 
 
+# The label of a pixel that is neither trained on nor scored (torch's cross-entropy default).
+IGNORE_INDEX = -100
+
+
 @dataclass
 class Sample:
     stem: str
     rgb: np.ndarray        # (H, W, 3) uint8
     mask: np.ndarray       # (H, W) bool
+    # (H, W) bool: pixels whose label the image cannot show (a tactile view past the part's
+    # edge, ``tactile.dataset``), neither trained on nor scored; None: every pixel counts.
+    ignore: np.ndarray | None = None
+
+    def scored(self, pred: np.ndarray) -> np.ndarray:
+        """``pred`` with the ignored pixels set to no crack, as the label has them: counts of
+        the crack class then leave them out."""
+        return pred if self.ignore is None else np.asarray(pred, bool) & ~self.ignore
 
 
 def find_pairs(images_dir: Path, masks_dir: Path, stems: set[str] | None = None
@@ -84,6 +96,19 @@ def read_reference(root: Path, stem: str) -> np.ndarray:
     return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
 
 
+def read_off_part(root: Path, stem: str) -> np.ndarray | None:
+    """The pixels of image ``stem`` past the part's edge (``parts/<stem>.png`` of a tactile data
+    set, the part where > 0), or None when the folder has no ``parts/``."""
+    if not (Path(root) / "parts").is_dir():
+        return None
+    path = Path(root) / "parts" / f"{stem}.png"
+    part = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if part is None:
+        raise DatasetError(f"{path}: missing (parts/ holds one per image; the data set's "
+                           "make-dataset command run again adds it)")
+    return part == 0
+
+
 def load_folder(images_dir: str | Path, masks_dir: str | Path,
                 meta_dir: str | Path | None = None, stems: set[str] | None = None
                 ) -> list[Sample]:
@@ -94,11 +119,15 @@ def load_folder(images_dir: str | Path, masks_dir: str | Path,
 
 
 def rescale(sample: Sample, scale: float) -> Sample:
-    """The sample at ``scale`` of its resolution (area-averaged image, nearest-neighbour mask)."""
+    """The sample at ``scale`` of its resolution (area-averaged image, nearest-neighbour masks)."""
     rgb = cv2.resize(sample.rgb, None, fx=scale, fy=scale, interpolation=cv2.INTER_AREA)
-    mask = cv2.resize(sample.mask.astype(np.uint8), (rgb.shape[1], rgb.shape[0]),
-                      interpolation=cv2.INTER_NEAREST).astype(bool)
-    return Sample(sample.stem, rgb, mask)
+
+    def nearest(mask: np.ndarray) -> np.ndarray:
+        return cv2.resize(mask.astype(np.uint8), (rgb.shape[1], rgb.shape[0]),
+                          interpolation=cv2.INTER_NEAREST).astype(bool)
+
+    return Sample(sample.stem, rgb, nearest(sample.mask),
+                  None if sample.ignore is None else nearest(sample.ignore))
 
 
 def split_by_stem(samples: list[Sample], val_fraction: float, seed: int
@@ -163,7 +192,7 @@ def crop_config_problem(c: CropConfig) -> str:
 @dataclass
 class Batch:
     images: torch.Tensor     # (B, 3, S, S), normalised
-    labels: torch.Tensor     # (B, S, S) int64, 1 = crack
+    labels: torch.Tensor     # (B, S, S) int64, 1 = crack, IGNORE_INDEX = neither
     sources: np.ndarray      # (B,) index of the source each crop came from
     stems: list[str]         # the image each crop came from
 
@@ -193,25 +222,33 @@ class CropSampler:
         for _ in range(batch_size):
             source = int(rng.choice(len(self._p), p=self._p)) if len(self._p) > 1 else 0
             crops.append((source, *self.sample(rng, source)))
-        images = torch.cat([to_input(img) for _, img, _, _ in crops])
-        labels = torch.from_numpy(np.stack([lab for _, _, lab, _ in crops]).astype(np.int64))
-        return Batch(images, labels, np.array([c[0] for c in crops]), [c[3] for c in crops])
+        images = torch.cat([to_input(img) for _, img, _, _, _ in crops])
+        labels = np.stack([lab for _, _, lab, _, _ in crops]).astype(np.int64)
+        for k, (_, _, _, ignore, _) in enumerate(crops):
+            if ignore is not None:
+                labels[k][ignore] = IGNORE_INDEX
+        return Batch(images, torch.from_numpy(labels), np.array([c[0] for c in crops]),
+                     [c[4] for c in crops])
 
     def sample(self, rng: np.random.Generator, source: int = 0
-               ) -> tuple[np.ndarray, np.ndarray, str]:
-        """One augmented crop of ``source``: (S, S, 3) uint8 image, (S, S) bool label, stem."""
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None, str]:
+        """One augmented crop of ``source``: (S, S, 3) uint8 image, (S, S) bool label, (S, S)
+        bool ignored pixels (None: none), stem. The ignored pixels draw nothing from ``rng``:
+        a sample without them crops as it always did."""
         c = self._crop
         k = int(rng.integers(len(self._sources[source])))
         s = self._sources[source][k]
         cracks = self._crack_pixels[source][k]
         if c.scale > 0.0 or c.rotation_deg > 0.0:
-            img, lab = self._warped_crop(s, cracks, rng)
+            img, lab, ign = self._warped_crop(s, cracks, rng)
         else:
-            img, lab = self._plain_crop(s, cracks, rng)
+            img, lab, ign = self._plain_crop(s, cracks, rng)
         turns = int(rng.integers(4))
         img, lab = np.rot90(img, turns), np.rot90(lab, turns)
+        ign = None if ign is None else np.rot90(ign, turns)
         if rng.random() < 0.5:
             img, lab = img[:, ::-1], lab[:, ::-1]
+            ign = None if ign is None else ign[:, ::-1]
         img = img / 255.0
         img = np.clip((img - img.mean()) * (1 + rng.uniform(-c.contrast, c.contrast))
                       + img.mean(), 0, 1)
@@ -240,7 +277,8 @@ class CropSampler:
             _, data = cv2.imencode(".jpg", np.ascontiguousarray(img),
                                    [cv2.IMWRITE_JPEG_QUALITY, quality])
             img = cv2.imdecode(data, cv2.IMREAD_UNCHANGED)
-        return img, np.ascontiguousarray(lab), s.stem
+        return (img, np.ascontiguousarray(lab),
+                None if ign is None else np.ascontiguousarray(ign), s.stem)
 
     def _near_crack(self, cracks: np.ndarray, rng: np.random.Generator) -> np.ndarray | None:
         """With ``crack_centred_probability``, a crop centre (row, col) near a random crack
@@ -252,12 +290,13 @@ class CropSampler:
 
     def _plain_crop(self, s: Sample, cracks: np.ndarray, rng: np.random.Generator):
         size = self._crop.size_px
-        rgb, mask = s.rgb, s.mask
+        rgb, mask, ign = s.rgb, s.mask, s.ignore
         pad_h, pad_w = max(size - rgb.shape[0], 0), max(size - rgb.shape[1], 0)
         if pad_h or pad_w:
             rgb = cv2.copyMakeBorder(rgb, 0, pad_h, 0, pad_w, cv2.BORDER_REFLECT)
-            mask = cv2.copyMakeBorder(mask.astype(np.uint8), 0, pad_h, 0, pad_w,
-                                      cv2.BORDER_CONSTANT, value=0).astype(bool)
+            mask, ign = (None if m is None else cv2.copyMakeBorder(
+                m.astype(np.uint8), 0, pad_h, 0, pad_w, cv2.BORDER_CONSTANT, value=0).astype(bool)
+                for m in (mask, ign))
         h, w = mask.shape
         centre = self._near_crack(cracks, rng)
         if centre is not None:
@@ -266,7 +305,8 @@ class CropSampler:
         else:
             r0, c0 = int(rng.integers(0, h - size + 1)), int(rng.integers(0, w - size + 1))
         return (rgb[r0:r0 + size, c0:c0 + size].astype(np.float32),
-                mask[r0:r0 + size, c0:c0 + size])
+                mask[r0:r0 + size, c0:c0 + size],
+                None if ign is None else ign[r0:r0 + size, c0:c0 + size])
 
     def _warped_crop(self, s: Sample, cracks: np.ndarray, rng: np.random.Generator):
         """A crop zoomed by 1 ± ``scale`` and turned by ± ``rotation_deg`` about its centre;
@@ -288,7 +328,10 @@ class CropSampler:
         # stays unbroken (at a half it would break into dashes when zoomed out).
         lab = cv2.warpAffine(s.mask.astype(np.float32), M, (size, size), flags=cv2.INTER_LINEAR,
                              borderMode=cv2.BORDER_REFLECT_101) >= LABEL_COVERAGE
-        return img.astype(np.float32), lab
+        ign = None if s.ignore is None else cv2.warpAffine(
+            s.ignore.astype(np.uint8), M, (size, size), flags=cv2.INTER_NEAREST,
+            borderMode=cv2.BORDER_REFLECT_101).astype(bool)
+        return img.astype(np.float32), lab, ign
 
 
 def _disc(radius_px: float) -> np.ndarray:

@@ -42,8 +42,10 @@ from drake_crack.typed_yaml import load_typed
 
 from drake_crack.station.gelsight_variation import difference_image
 from drake_crack.vision import metrics
-from drake_crack.vision.data import (CropConfig, CropSampler, Sample, crop_config_problem,
-                                     load_folder, read_reference, rescale, split_by_stem)
+from drake_crack.vision.data import (IGNORE_INDEX, CropConfig, CropSampler, Sample,
+                                     crop_config_problem, load_folder, read_off_part,
+                                     read_reference, rescale, split_by_stem)
+from drake_crack.vision.errors import DatasetError
 from drake_crack.vision.model import (MODEL_INPUTS, SegmentationModelConfig, build_model,
                                       load_weights, predict_probability, resolve_precision,
                                       save_weights)
@@ -61,6 +63,9 @@ class DataSource:
     val_fraction: float = 0.1
     max_val_images: int = 40          # validated on during training (calibration uses all)
     real: bool = False                # photos of real surfaces with hand-drawn labels
+    # A tactile data set's views past the part's edge (its parts/) neither trained on nor scored;
+    # False: labelled no crack, as the masks have them.
+    ignore_off_part: bool = False
 
     def metric(self) -> str:
         """The score this source contributes to checkpoint choice and calibration."""
@@ -138,8 +143,9 @@ def _config_problem(config: TrainConfig) -> str:
 
 
 def load_source(source: DataSource, model_input: str = "rgb") -> list[Sample]:
-    """A source's samples (a generated data set's meta/ crops them to the part); for a model
-    reading ``difference`` images, each image against its ``references/`` frame."""
+    """A source's samples (a generated data set's meta/ crops them to the part; with
+    ``ignore_off_part`` a tactile one's parts/ marks what lies past the part's edge as ignored);
+    for a model reading ``difference`` images, each image against its ``references/`` frame."""
     if source.data_dir:
         root = Path(source.data_dir)
         meta = root / "meta"
@@ -147,8 +153,13 @@ def load_source(source: DataSource, model_input: str = "rgb") -> list[Sample]:
     else:
         root = Path(source.images_dir).parent
         samples = load_folder(source.images_dir, source.masks_dir)
+    if source.ignore_off_part:
+        if not (root / "parts").is_dir():
+            raise DatasetError(f"source {source.name}: ignore_off_part needs {root / 'parts'} "
+                               "(make-dataset tactile run again on the data set adds it)")
+        samples = [dataclasses.replace(s, ignore=read_off_part(root, s.stem)) for s in samples]
     if model_input == "difference":
-        samples = [Sample(s.stem, difference_image(s.rgb, read_reference(root, s.stem)), s.mask)
+        samples = [dataclasses.replace(s, rgb=difference_image(s.rgb, read_reference(root, s.stem)))
                    for s in samples]
     return samples
 
@@ -198,8 +209,8 @@ def threshold_counts(model: torch.nn.Module, samples: list[Sample], autocast_dty
             probability = predict_probability(model, s.rgb, autocast_dtype, input_scale)
             near = metrics.within(s.mask, tolerance_px)
             for i, t in enumerate(metrics.THRESHOLD_CANDIDATES):
-                counts[i] += metrics.segmentation_counts(probability > t, s.mask, tolerance_px,
-                                                         near)
+                counts[i] += metrics.segmentation_counts(s.scored(probability > t), s.mask,
+                                                         tolerance_px, near)
     return counts
 
 
@@ -268,6 +279,14 @@ def calibrate_threshold(weights_path: str | Path, config: TrainConfig) -> float:
     return result["threshold"]
 
 
+def segmentation_loss(logits: torch.Tensor, labels: torch.Tensor, class_weight: torch.Tensor
+                      ) -> torch.Tensor:
+    """The paper's (class-weighted) cross-entropy over the labelled pixels; pixels labelled
+    ``IGNORE_INDEX`` carry none."""
+    return torch.nn.functional.cross_entropy(logits.float(), labels, weight=class_weight,
+                                             ignore_index=IGNORE_INDEX)
+
+
 def _initial_model(config: TrainConfig) -> torch.nn.Module:
     model = build_model(config.model)
     if config.init_weights:
@@ -331,8 +350,7 @@ def train(config: TrainConfig) -> Path:
         with torch.autocast("cpu", dtype=autocast_dtype or torch.bfloat16,
                             enabled=autocast_dtype is not None):
             logits = model(images)
-        loss = torch.nn.functional.cross_entropy(logits.float(), batch.labels,
-                                                 weight=class_weight)
+        loss = segmentation_loss(logits, batch.labels, class_weight)
         optimizer.zero_grad(set_to_none=True)
         loss.backward()
         optimizer.step()
