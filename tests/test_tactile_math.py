@@ -291,13 +291,25 @@ def test_a_near_vertical_part_edge_is_one_rim():
         assert abs((rho - s * 240) / c - 500) <= 8
 
 
+def _pressed_at(X_WE_k: list[RigidTransform]) -> tuple:
+    """TouchRecords of 6 N presses with the flange at each pose, touch k on contact k."""
+    from drake_crack.motion.touch_log import TouchRecord
+
+    return tuple(TouchRecord(
+        index=k, target_id=k, edge=0, label="interior", reason="force_threshold", force_N=6.0,
+        t_start_s=0, t_contact_s=0, t_end_s=0, wall_s=0, q=np.zeros(6),
+        X_WE=X_WE.GetAsMatrix4(), X_WF_target=X_WE.GetAsMatrix4(),
+        wrench_W=np.zeros(6), image=np.zeros((2, 2, 3), np.uint8), press_force_N=6.0)
+        for k, X_WE in enumerate(X_WE_k))
+
+
 def test_a_touch_that_felt_only_the_part_edge_counts_as_empty_in_the_system():
     """A painted fake ending at the part's edge: two touches feel nothing, the third (pad over
     the edge) shows the edge as a band. With the plan's part outline the edge is rejected by the
     paper's rule (three empty touches) and nothing is reconstructed; without it, it is kept."""
     from pydrake.common.value import AbstractValue
 
-    from drake_crack.motion.touch_log import TouchLog, TouchRecord
+    from drake_crack.motion.touch_log import TouchLog
     from drake_crack.planning.contacts import Contact, ContactPlan
     from drake_crack.tactile.reconstructor import TactileReconstructor
     from drake_crack.tactile.segmenter import TactileResult, TactileResults
@@ -317,12 +329,7 @@ def test_a_touch_that_felt_only_the_part_edge_counts_as_empty_in_the_system():
     masks = [empty, empty, _gap_mask(0.0035, 0.002, 0.0)]
     # Touches 12 mm apart along the fake, the last at the edge: no view overlaps another.
     X_WE_k = [RigidTransform((2 - k) * 0.012 * into_W) @ X_WE for k in range(3)]
-    records = tuple(TouchRecord(
-        index=k, target_id=k, edge=0, label="interior", reason="force_threshold", force_N=6.0,
-        t_start_s=0, t_contact_s=0, t_end_s=0, wall_s=0, q=np.zeros(6),
-        X_WE=X_WE_k[k].GetAsMatrix4(), X_WF_target=X_WE_k[k].GetAsMatrix4(),
-        wrench_W=np.zeros(6), image=np.zeros((2, 2, 3), np.uint8), press_force_N=6.0)
-        for k in range(3))
+    records = _pressed_at(X_WE_k)
     results = TactileResults(tuple(TactileResult(k, m, float(m.mean()))
                                    for k, m in enumerate(masks)))
 
@@ -467,7 +474,7 @@ def test_a_touch_beside_one_wall_counts_as_felt_on_the_part_and_empty_past_its_e
     of view — felt (the edge kept), its wall reconstructed at the press's depth for the share
     of the pad on the part, no centreline or width from it; with the outline along that wall it is the part's edge —
     three empty touches, the edge rejected by the paper's rule, nothing reconstructed."""
-    from drake_crack.motion.touch_log import TouchLog, TouchRecord
+    from drake_crack.motion.touch_log import TouchLog
     from drake_crack.planning.contacts import Contact, ContactPlan
     from drake_crack.tactile.reconstructor import make_report
     from drake_crack.tactile.segmenter import TactileResult, TactileResults
@@ -479,12 +486,7 @@ def test_a_touch_beside_one_wall_counts_as_felt_on_the_part_and_empty_past_its_e
     edge_W = np.array([X_WC.multiply([x, 0.001, GELSIGHT.Z_c_m]) for x in (-0.005, 0.029)])
     contacts = [Contact(p_W=X_WE_k[k].translation(), R_W=np.eye(3), edge=0, edges=(0,),
                         pixel_rc=(0, k), kind="interior") for k in range(3)]
-    records = tuple(TouchRecord(
-        index=k, target_id=k, edge=0, label="interior", reason="force_threshold", force_N=6.0,
-        t_start_s=0, t_contact_s=0, t_end_s=0, wall_s=0, q=np.zeros(6),
-        X_WE=X_WE_k[k].GetAsMatrix4(), X_WF_target=X_WE_k[k].GetAsMatrix4(),
-        wrench_W=np.zeros(6), image=np.zeros((2, 2, 3), np.uint8), press_force_N=6.0)
-        for k in range(3))
+    records = _pressed_at(X_WE_k)
     K = webcam_K()
     rows = (np.arange(GELSIGHT.image_height_px)[:, None] - K[1, 2]) / K[1, 1] * GELSIGHT.Z_c_m
     free = np.broadcast_to(rows > 0.001, (GELSIGHT.image_height_px,
