@@ -193,9 +193,9 @@ def test_the_diagram_segmenter_reads_the_sensor_reference_for_a_difference_model
     from drake_crack.vision.model import SegmentationModelConfig, build_model, save_weights
 
     class Recorded(TactileSegmentation):
-        def segment(self, image, reference=None):
+        def segment_with_one_wall(self, image, reference=None):
             seen.append((image, reference))
-            return super().segment(image, reference)
+            return super().segment_with_one_wall(image, reference)
 
     seen = []
     config = SegmentationModelConfig(input="difference", input_scale=0.25)
