@@ -9,7 +9,7 @@ path: the difference against the no-contact reference for a model that reads one
 the network, the threshold — on a synthesised frame of a 1 mm gap, with the frozen network the
 pipeline runs (``vision.model.InferenceNetwork``) and, alternating with it so both see the same
 machine, the eager module it was frozen from; and, in the same loop, the wide-gap finder
-(``tactile.wide_gap.wide_gap_mask``, which ``segment`` adds) on that frame's difference against
+(``tactile.wide_gap.find_wide_gaps``, which ``segment`` adds) on that frame's difference against
 the reference and on a 6 mm gap's. Prints JSON with the medians and quartiles after two warm-up
 calls each, the frozen/eager ratio, the precision, the input the model reads and the torch and
 OpenCV thread counts.
@@ -29,7 +29,7 @@ from drake_crack.station.gelsight import GELSIGHT
 from drake_crack.station.gelsight_image import TactileRenderer
 from drake_crack.station.gelsight_variation import difference_image
 from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS, TactileSegmentation
-from drake_crack.tactile.wide_gap import wide_gap_mask
+from drake_crack.tactile.wide_gap import find_wide_gaps
 
 
 def main() -> None:
@@ -58,10 +58,10 @@ def main() -> None:
     eager.network = eager.network.module
     calls = {"frozen": lambda: segmentation.segment(frame, reference),
              "eager": lambda: eager.segment(frame, reference),
-             "wide_gap_1mm": lambda: wide_gap_mask(difference_image(frame, reference),
-                                                   WideGapConfig()),
-             "wide_gap_6mm": lambda: wide_gap_mask(difference_image(wide_frame, reference),
-                                                   WideGapConfig())}
+             "wide_gap_1mm": lambda: find_wide_gaps(difference_image(frame, reference),
+                                                    WideGapConfig()).gaps,
+             "wide_gap_6mm": lambda: find_wide_gaps(difference_image(wide_frame, reference),
+                                                    WideGapConfig()).gaps}
     times: dict[str, list[float]] = {name: [] for name in calls}
     for i in range(args.repeats + 2):
         for name, call in calls.items():

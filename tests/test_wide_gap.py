@@ -11,7 +11,7 @@ from drake_crack.station.gelsight_variation import (SensorVariationConfig, diffe
                                                     draw_frame, draw_unit, reference_frame,
                                                     render_varied)
 from drake_crack.tactile.rims import rims_of_lines, same_line
-from drake_crack.tactile.wide_gap import find_wide_gaps, wide_gap_mask, with_wide_gaps
+from drake_crack.tactile.wide_gap import find_wide_gaps, with_wide_gaps
 
 PRESS_M = 0.0003                      # a 5–8 N press indents the gel about this much
 RENDERER = TactileRenderer()
@@ -51,7 +51,7 @@ def test_a_wide_gap_found_lies_between_its_walls(width_mm, angle_deg, offset_mm)
     """The gap found is the gap: IoU with the untouched gel over 0.95, and each wall (the
     mask's edge along any line across it) within 0.2 mm of the gap's."""
     gap = _strip(offset_mm * 1e-3, width_mm * 1e-3, np.radians(angle_deg))
-    found = wide_gap_mask(_frame(gap, seed=int(width_mm)), WideGapConfig())
+    found = find_wide_gaps(_frame(gap, seed=int(width_mm)), WideGapConfig()).gaps
     assert _iou(found, gap) > 0.95
     across_m = _across_m(np.radians(angle_deg)) - offset_mm * 1e-3
     # Where the gap is found across it, gel-plane metres from the gap's centreline.
@@ -78,7 +78,7 @@ def test_a_gap_the_network_sees_a_part_edge_and_a_flat_press_give_no_gap():
     wall — and none is taken for a wide gap."""
     narrow = _strip(0.0, 0.002, 0.2)
     for untouched in (narrow, *_part_edges(), np.zeros_like(narrow)):
-        assert not wide_gap_mask(_frame(untouched), WideGapConfig()).any()
+        assert not find_wide_gaps(_frame(untouched), WideGapConfig()).gaps.any()
 
 
 def test_flat_gel_beside_one_wall_is_kept_apart_grown_to_its_wall():
@@ -106,7 +106,7 @@ def test_the_ridge_between_two_cracks_and_a_raised_strip_are_not_a_gap():
     two_cracks = _strip(-0.003, 0.0015, 0.1) | _strip(0.003, 0.0015, 0.1)
     ridge = ~_strip(0.0, 0.005, 0.1)
     for untouched in (two_cracks, ridge):
-        assert not wide_gap_mask(_frame(untouched), WideGapConfig()).any()
+        assert not find_wide_gaps(_frame(untouched), WideGapConfig()).gaps.any()
 
 
 def _bent(bow_m: float) -> np.ndarray:
@@ -126,15 +126,15 @@ def test_a_gap_that_bends_or_turns_within_the_view_is_found_whole():
     """Its walls are not straight lines — bowing 0.5 and 2 mm across the view, turning 40° in
     its middle — and the gap found follows them (IoU over 0.95)."""
     for gap in (_bent(0.0005), _bent(0.002), _kinked(40.0)):
-        assert _iou(wide_gap_mask(_frame(gap), WideGapConfig()), gap) > 0.95
+        assert _iou(find_wide_gaps(_frame(gap), WideGapConfig()).gaps, gap) > 0.95
 
 
 def test_the_gap_is_reproducible_and_can_be_switched_off():
     frame = _frame(_strip(0.0, 0.006, 0.0))
-    assert wide_gap_mask(frame, WideGapConfig()).any()
-    np.testing.assert_array_equal(wide_gap_mask(frame, WideGapConfig()),
-                                  wide_gap_mask(frame.copy(), WideGapConfig()))
-    assert not wide_gap_mask(frame, WideGapConfig(enabled=False)).any()
+    assert find_wide_gaps(frame, WideGapConfig()).gaps.any()
+    np.testing.assert_array_equal(find_wide_gaps(frame, WideGapConfig()).gaps,
+                                  find_wide_gaps(frame.copy(), WideGapConfig()).gaps)
+    assert not find_wide_gaps(frame, WideGapConfig(enabled=False)).gaps.any()
 
 
 def test_the_photometric_model_gives_the_colour_of_a_gentle_slope():
@@ -172,7 +172,7 @@ def test_a_gap_ends_where_it_ends_in_the_view():
                             | (np.hypot(x_m - (tip_m - 0.0025), across_m) <= 0.0025))
         else:
             gap = within & (x_m <= tip_m)
-        found = wide_gap_mask(_frame(gap), WideGapConfig())
+        found = find_wide_gaps(_frame(gap), WideGapConfig()).gaps
         assert _iou(found, gap) > 0.95
         columns = np.nonzero(found.any(axis=0))[0]
         assert abs(x_m[0, columns.max()] - tip_m) < 0.0002
@@ -198,7 +198,7 @@ def test_a_real_sensors_variations_are_read_against_its_reference_frame():
             image = render_varied(renderer, unit, frame, height_m, np.random.default_rng(seed))
             if against_reference:
                 image = difference_image(image, reference)
-            return wide_gap_mask(image, WideGapConfig())
+            return find_wide_gaps(image, WideGapConfig()).gaps
 
         for gap in (_strip(0.0, 0.006, 0.3), _bent(0.001)):
             scores.append(_iou(found(gap), gap))

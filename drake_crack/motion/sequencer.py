@@ -268,7 +268,7 @@ class TouchSequencer(LeafSystem):
             if reason != NO_CONTACT:
                 # The whole pad's depth: the frame is not segmented yet. Over a wide gap the
                 # gel goes deeper (``press_depth_m``'s supported share), so the surface found
-                # reads up to that much too deep (0.2 mm at half the pad and 6 N) and the next
+                # reads up to that much too deep (0.28 mm at half the pad and 6 N) and the next
                 # hop starts that much nearer it, inside ``hop_clearance_m``.
                 surface = (float(n @ ((X_WE @ self._X_EF).translation() - s.X_WF.translation()))
                            - GELSIGHT.press_depth_m(press_force))

@@ -93,12 +93,13 @@ def _off_the_outline(record, result: TactileResult, plan: ContactPlan, X_EC: Rig
     if len(plan.part_outline_W) < 3:
         return dataclasses.replace(result, one_wall=None)
     X_WE = RigidTransform(record.X_WE)
+    X_WC = X_WE @ X_EC
     mask = crack_regions(result.mask, X_WE, X_EC, press_force_N=record.press_force_N,
                          part_outline_W=plan.part_outline_W, edge_band_m=params.edge_band_m,
                          edge_parallel_deg=params.edge_parallel_deg, supported_share=share)
     if mask.any():
         wrap_px = params.edge_wrap_m / GELSIGHT.pixel_m
-        edge = felt_part_edge(record.image, mask, X_WE @ X_EC, plan.part_outline_W,
+        edge = felt_part_edge(record.image, mask, X_WC, plan.part_outline_W,
                               params.edge_line_band_m, params.edge_parallel_deg,
                               params.edge_line_deviation, params.edge_line_votes_fraction,
                               params.edge_line_span, wrap_px)
@@ -106,7 +107,7 @@ def _off_the_outline(record, result: TactileResult, plan: ContactPlan, X_EC: Rig
             mask = clip_beyond_edge(mask, edge, wrap_px)
     one_wall = None
     if result.one_wall is not None:
-        one_wall = one_wall_gaps(result.one_wall, X_WE @ X_EC,
+        one_wall = one_wall_gaps(result.one_wall, X_WC,
                                  GELSIGHT.press_depth_m(record.press_force_N, share),
                                  plan.part_outline_W, params.edge_band_m)
         # As a gap found with both walls: what the network marked along its wall is its

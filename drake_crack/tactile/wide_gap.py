@@ -213,13 +213,6 @@ def gap_region(region: np.ndarray, rims: np.ndarray, slope: np.ndarray, min_widt
     return cv2.GaussianBlur(gap, (0, 0), EDGE_SMOOTHING_PX) > 0.5, bool(two_sided)
 
 
-def wide_gap_mask(image: np.ndarray, config: WideGapConfig,
-                  colour_per_gradient: np.ndarray | None = None,
-                  geometry: GelSightGeometry = GELSIGHT) -> np.ndarray:
-    """(H, W) bool: the wide gaps with walls on opposite sides (``find_wide_gaps``)."""
-    return find_wide_gaps(image, config, colour_per_gradient, geometry).gaps
-
-
 def find_wide_gaps(image: np.ndarray, config: WideGapConfig,
               colour_per_gradient: np.ndarray | None = None,
               geometry: GelSightGeometry = GELSIGHT) -> WideGaps:
