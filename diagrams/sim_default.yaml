@@ -48,6 +48,10 @@ planner:
   join_gap_mm: 4.0                 # fragments whose ends are this close ...
   join_angle_deg: 30.0             # ... and point at each other are one crack
   join_offset_mm: 1.5              # ... or pass this close by each other's end
+  depth_gaps: true                 # plan on the open gaps the depth sees as well as the mask
+  depth_gap_mm: 3.0                # ... depth this far below the top face's plane
+  depth_gap_min_width_mm: 2.5      # ... at least this wide (narrower: the stereo's specks)
+  depth_gap_edge_band_mm: 6.0      # ... and this far inside the outline (the stereo's shadow)
 motion:
   max_velocity_rad_s: [1.0, 1.0, 1.0, 1.5, 1.5, 1.5]
   max_acceleration_rad_s2: [2.0, 2.0, 2.0, 3.0, 3.0, 3.0]

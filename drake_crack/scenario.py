@@ -401,7 +401,13 @@ class PlannerConfig:
     A wide crack — an edge whose mask is wider than ``wide_gap_share`` of the GelSight view's
     short side (its median over the edge) — is touched with the view turned across it: the long
     side spans the gap, so both walls and their rims fall inside the view (up to a gap of nearly
-    the long side), and its contacts are spaced by ``spacing_fraction`` of the short side."""
+    the long side), and its contacts are spaced by ``spacing_fraction`` of the short side.
+
+    With ``depth_gaps`` the contacts are planned on the visual mask together with the open gaps
+    the depth sees (``planning.depth_gaps``, which says how ``depth_gap_mm``,
+    ``depth_gap_min_width_mm`` and ``depth_gap_edge_band_mm`` are used). The least width, 2.5 mm,
+    is under the stereo's 7 px window (3.3 mm at the part; narrower gaps it sees in specks) and
+    inside the network's widths, where what the depth adds only widens a mask it also has."""
 
     spacing_fraction: float = 0.8
     spur_prune_mm: float = 2.0
@@ -420,6 +426,10 @@ class PlannerConfig:
     top_face_close_px: int = 9
     crack_ring_px: list[int] = _list(5, 15)
     wide_gap_share: float = 0.6
+    depth_gaps: bool = True
+    depth_gap_mm: float = 3.0
+    depth_gap_min_width_mm: float = 2.5
+    depth_gap_edge_band_mm: float = 6.0
 
 
 @dataclass
@@ -542,8 +552,9 @@ class WideGapConfig:
     The rims — pixels departing from the frame's blur by ``min_deviation`` 8-bit levels over the
     channels — cut the flat gel into regions; one is a gap when the gel falls into it along its
     rims, from opposite sides, and it is at least ``min_width_mm`` wide on the gel with its walls
-    (the network is trained on 0.5–3 mm and finds nothing above 3 mm). ``enabled: false`` leaves
-    the network's mask alone."""
+    (the network misses most of a gap that wide). One the gel falls into from one side only is kept apart as one wall (a part's
+    edge, or a gap whose other wall is out of view), for the reconstructor to judge by the
+    part's outline. ``enabled: false`` leaves the network's mask alone."""
 
     enabled: bool = True
     min_width_mm: float = 3.0
@@ -867,7 +878,8 @@ def validate(scenario: Scenario) -> Scenario:
               strict=False)
     _check_detector(s.contact_detector)
     for f in fields(PlannerConfig):
-        if f.name != "crack_ring_px":
+        # depth_gaps is a switch, its type checked by the loader ("must be bool").
+        if f.name not in ("crack_ring_px", "depth_gaps"):
             _at_least(getattr(s.planner, f.name), f"planner.{f.name}", 0.0)
     _check_vector(s.planner.crack_ring_px, "planner.crack_ring_px", 2)
     if not 0 <= s.planner.crack_ring_px[0] < s.planner.crack_ring_px[1]:

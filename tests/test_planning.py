@@ -359,17 +359,133 @@ def test_a_wide_gap_gets_contacts_whose_views_hold_both_walls(width_mm):
 def test_a_contact_over_a_wide_gap_the_mask_covers_in_part_rests_on_the_rims():
     """A 6 mm gap whose depth reads 8 mm down, the visual mask over its middle 2 mm only: a
     position window (7 mm) over the gap holds mostly the gap's depth, the pad's view (14 mm)
-    mostly the top face; every contact is planned on the top face, not down the gap."""
+    mostly the top face; every contact is planned on the top face, not down the gap. (With the
+    depth's gaps planned on, the mask would cover the gap: they are left out here.)"""
+    params = replace(PARAMS, depth_gaps=False)
     px_per_mm = K[0, 0] / (0.33 * 1000)
     depth = plane_depth()
     rows = slice(int(round(360 - 3 * px_per_mm)), int(round(360 + 3 * px_per_mm)))
     depth[rows, 380:820] += 0.008
     mask = np.zeros((H, W), bool)
     mask[int(round(360 - px_per_mm)):int(round(360 + px_per_mm)), 400:800] = True
-    plan = plan_contacts(mask, depth, K, X_WC, PARAMS)
+    plan = plan_contacts(mask, depth, K, X_WC, params)
     assert len(plan.contacts) >= 3
     assert plan.lifted_over_view
     for contact in plan.contacts:
         assert abs(contact.p_W[2]) < 0.001, contact.p_W
-    flat = plan_contacts(mask, plane_depth(), K, X_WC, PARAMS)
+    flat = plan_contacts(mask, plane_depth(), K, X_WC, params)
     assert not flat.lifted_over_view
+
+
+def _box_with_gaps(gaps_px: list[tuple[int, int, int, int]], drop_m: float = 0.012):
+    """Depth (m) of a 120 × 80 mm box 12 mm high on the table, the camera's 0.5 mm noise, with
+    ``drop_m`` deeper depth over each (row0, row1, col0, col1) gap."""
+    table = plane_depth(noise_m=0.0)
+    t_top, p_top = _top_at(0.012)
+    on_box = (np.abs(p_top[..., 0] - 0.45) <= 0.06) & (np.abs(p_top[..., 1]) <= 0.04)
+    depth = np.where(on_box, t_top, table)
+    for r0, r1, c0, c1 in gaps_px:
+        depth[r0:r1, c0:c1] += drop_m
+    noise = np.random.default_rng(2).normal(0, 0.0005, depth.shape)
+    return (depth + noise).astype(np.float32)
+
+
+PX_PER_MM = K[0, 0] / (0.321 * 1000)                 # on the box's top, 0.321 m away
+HALF_8MM = int(round(4 * PX_PER_MM))
+GAP_8MM = (360 - HALF_8MM, 360 + HALF_8MM, 560, 560 + int(round(60 * PX_PER_MM)))
+
+
+def _rows_cols(box) -> np.ndarray:
+    r0, r1, c0, c1 = box
+    mask = np.zeros((H, W), bool)
+    mask[r0:r1, c0:c1] = True
+    return mask
+
+
+def _gaps_of(mask, depth, params=PARAMS):
+    from drake_crack.planning.depth_gaps import find_depth_gaps
+    from drake_crack.planning.part_outline import top_face_outline_W
+
+    outline = top_face_outline_W(mask, depth, K, X_WC, params)
+    return find_depth_gaps(mask, depth, K, X_WC, outline, params), outline
+
+
+def test_the_depth_finds_an_open_gap_beside_the_visual_mask():
+    """An 8 mm gap 60 mm long whose depth reads the table 12 mm down, the visual mask over its
+    first 10 mm: the gap is found (over 0.8 of it, nothing outside it); a 2 mm gap is seen below
+    the face but is under ``depth_gap_min_width_mm``; one within the outline's band is not
+    looked at; a flat part, a missing outline and ``depth_gaps`` off give none."""
+    narrow = (420, 420 + int(round(2 * PX_PER_MM)), 560, 700)
+    left_px = K[0, 2] - 0.06 / 0.321 * K[0, 0]            # the box's left side
+    near_edge = (280, 280 + 2 * HALF_8MM, int(left_px) + 2, int(left_px + 4 * PX_PER_MM))
+    depth = _box_with_gaps([GAP_8MM, narrow, near_edge])
+    mask = _rows_cols((357, 363, GAP_8MM[2], GAP_8MM[2] + int(round(10 * PX_PER_MM))))
+    found, outline = _gaps_of(mask, depth)
+    strip = _rows_cols(GAP_8MM)
+    assert (found.added & strip).sum() > 0.8 * (strip & ~mask).sum()
+    assert not (found.added & (~strip | mask)).any()
+    assert found.off_face[_rows_cols(narrow)].mean() > 0.5
+    assert not found.off_face[_rows_cols(near_edge)].any() and found.added.any()
+    assert not _gaps_of(mask, _box_with_gaps([]))[0].added.any()
+    from drake_crack.planning.depth_gaps import find_depth_gaps
+    assert not find_depth_gaps(mask, depth, K, X_WC, np.zeros((0, 3)), PARAMS).added.any()
+    assert not _gaps_of(mask, depth, replace(PARAMS, depth_gaps=False))[0].added.any()
+
+
+def test_a_mask_along_the_middle_of_a_wide_gap_still_finds_the_face():
+    """The visual mask a 2 mm line along the middle of the 8 mm gap, 20 mm in: its ring lies
+    mostly down the gap, yet the face's level is the top's and the gap is found."""
+    depth = _box_with_gaps([GAP_8MM])
+    c0 = GAP_8MM[2] + int(round(20 * PX_PER_MM))
+    mask = _rows_cols((357, 363, c0, c0 + int(round(10 * PX_PER_MM))))
+    found, outline = _gaps_of(mask, depth)
+    assert outline[:, 2] == pytest.approx(0.012, abs=0.001)
+    assert (found.added & _rows_cols(GAP_8MM)).sum() > 0.8 * (_rows_cols(GAP_8MM) & ~mask).sum()
+
+
+def test_a_gap_floor_seen_in_patches_is_one_gap_and_a_part_inside_a_loop_stays_part():
+    """Missing depth over every sixth column of the gap (the stereo leaves holes down it) does
+    not break the gap up; a loop of 8 mm gap round a 24 mm square of part leaves the part out
+    (only holes near the gap are filled)."""
+    depth = _box_with_gaps([GAP_8MM])
+    r0, r1, c0, c1 = GAP_8MM
+    depth[r0:r1, c0:c1:6] = np.nan
+    mask = _rows_cols((357, 363, c0, c0 + int(round(10 * PX_PER_MM))))
+    found, _ = _gaps_of(mask, depth)
+    assert (found.added & _rows_cols(GAP_8MM)).sum() > 0.8 * (_rows_cols(GAP_8MM) & ~mask).sum()
+    side, island = int(round(8 * PX_PER_MM)), int(round(24 * PX_PER_MM))
+    top, left = 260, 560
+    outer = (top, top + island + 2 * side, left, left + island + 2 * side)
+    loop = [(outer[0], outer[0] + side, outer[2], outer[3]),
+            (outer[1] - side, outer[1], outer[2], outer[3]),
+            (outer[0], outer[1], outer[2], outer[2] + side),
+            (outer[0], outer[1], outer[3] - side, outer[3])]
+    depth = _box_with_gaps(loop)
+    found, _ = _gaps_of(_rows_cols((top + 3, top + 6, left + side, left + 2 * side)), depth)
+    part = _rows_cols((top + side, top + side + island, left + side, left + side + island))
+    assert found.added.any() and found.added[part].mean() < 0.1
+
+
+def test_an_open_gap_the_visual_mask_misses_is_planned_from_the_depth():
+    """The 8 mm gap with the visual mask over its first 10 mm: the plan's edge runs its whole
+    length, touched as a wide gap, every contact on the top face, the depth's part drawn orange
+    in the plan's picture; with ``depth_gaps`` off the plan is the mask's."""
+    from drake_crack.planning.picture import plan_overlay
+
+    depth = _box_with_gaps([GAP_8MM])
+    mask = _rows_cols((357, 363, GAP_8MM[2], GAP_8MM[2] + int(round(10 * PX_PER_MM))))
+    plan = plan_contacts(mask, depth, K, X_WC, PARAMS)
+    assert len(plan.edges) == 1 and plan.wide_edges == {0}
+    assert np.array_equal(plan.depth_gaps, _gaps_of(mask, depth)[0].added)
+    x_W = plan.edges[0][:, 0]
+    assert x_W.max() - x_W.min() > 0.050             # its skeleton: 60 mm less half a width each end
+    for contact in plan.contacts:
+        assert contact.p_W[2] == pytest.approx(0.012, abs=0.001)
+    picture = plan_overlay(np.full((H, W, 3), 128, np.uint8), mask, plan, K, X_WC)
+    row, col = np.argwhere(plan.depth_gaps & ~plan.skeleton)[0]
+    b, g, r = picture[row, col].astype(int)                   # tinted orange, not blue
+    assert r > b + 40
+    off = plan_contacts(mask, depth, K, X_WC, replace(PARAMS, depth_gaps=False))
+    assert not off.depth_gaps.any() and not off.wide_edges
+    x_W = off.edges[0][:, 0]
+    assert x_W.max() - x_W.min() < 0.012

@@ -109,6 +109,31 @@ def test_the_ridge_between_two_cracks_and_a_raised_strip_are_not_a_gap():
         assert not find_wide_gaps(_frame(untouched), WideGapConfig()).gaps.any()
 
 
+def _tilted_press(top_m: float, bottom_m: float, crack: np.ndarray) -> np.ndarray:
+    """The height map (m) of a press tilted about the columns — ``top_m`` deep at the top row,
+    ``bottom_m`` at the bottom, untouched where it does not reach — over ``crack``."""
+    y_m = _y_m()[:, None] + 0.0 * _x_m()[None, :]
+    share = (y_m - y_m.min()) / (y_m.max() - y_m.min())
+    height_m = np.clip(top_m + (bottom_m - top_m) * share, 0.0, None)
+    return np.where(crack, 0.0, height_m).astype(np.float32)
+
+
+def test_a_tilted_shallow_press_over_a_narrow_crack_gives_no_gap():
+    """A press tilted 2.7° (0.5 mm deep at one side of the view, none at the other) over a 3 mm
+    crack: the gel falls into the crack on the deep side and off the part where the pad lifts,
+    and the flat part between is neither a gap nor one wall (``MIN_FALLING_SHARE``; it was taken
+    for a gap of a third of the frame). The same press over a 3.5 mm gap deeper in the view
+    still finds it."""
+    narrow = _strip(0.0, 0.003, np.radians(-30.0))
+    found = find_wide_gaps(RENDERER.render(_tilted_press(0.0005, 0.0, narrow),
+                                           np.random.default_rng(0)), WideGapConfig())
+    assert not found.gaps.any() and not found.one_wall.any()
+    wide = _strip(0.0035, 0.0035, np.radians(80.0))
+    found = find_wide_gaps(RENDERER.render(_tilted_press(0.00088, 0.0001, wide),
+                                           np.random.default_rng(0)), WideGapConfig()).gaps
+    assert _iou(found, wide) > 0.9
+
+
 def _bent(bow_m: float) -> np.ndarray:
     """A 5 mm gap whose centreline bows by ``bow_m`` within the view."""
     centre_m = bow_m * np.cos(np.pi * _x_m() / GELSIGHT.view_width_m)

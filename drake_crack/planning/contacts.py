@@ -15,7 +15,9 @@ to the depth, so tilted and curved surfaces are touched perpendicularly (the pap
 A contact sits on the surface its position window fits, unless that plane lies more than the
 inlier band off the plane of the view-sized window (``normal_window_px``): the pad rests on the
 surface across its view, and a small window over a wide gap the visual mask covers only in part
-holds mostly the camera's depth down the gap (measured: 3 mm low over a 5 mm gap).
+holds mostly the camera's depth down the gap (measured: 3 mm low over a 5 mm gap). The mask
+planned on is the visual one with the open gaps the depth sees beside it
+(``planning.depth_gaps``): the network misses most of an 8 mm crack.
 
 Pure functions: no Drake systems here (``drake_crack.planning.system`` wraps them).
 """
@@ -28,6 +30,7 @@ import cv2
 import numpy as np
 from pydrake.math import RigidTransform
 
+from drake_crack.planning.depth_gaps import find_depth_gaps
 from drake_crack.planning.lifting import DepthError, lift_pixels
 from drake_crack.planning.part_outline import segment_leaves_outline, top_face_outline_W
 from drake_crack.planning.skeleton import find_joins, merge_close_branch_points, prune_spurs
@@ -96,6 +99,8 @@ class ContactPlan:
     wide_edges: set[int] = field(default_factory=set)   # touched with the view turned across
     # Contacts lifted onto the view-sized window's plane, their position window's lying off it
     lifted_over_view: set[int] = field(default_factory=set)
+    # Pixels planned on that the visual mask left out: open gaps the depth sees (``depth_gaps``)
+    depth_gaps: np.ndarray | None = None
 
     def __deepcopy__(self, memo) -> "ContactPlan":
         # A published plan is never changed; Drake clones the planner's state on every poll, and
@@ -185,9 +190,14 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
         raise DepthError(f"depth_m: shape {depth_m.shape} differs from the mask's {mask.shape}")
     if not mask.any():
         return ContactPlan(message=EMPTY_MASK_MESSAGE)
+    outline_W = top_face_outline_W(mask, depth_m, K, X_WC, params)
+    seen_in_depth = find_depth_gaps(mask, depth_m, K, X_WC, outline_W, params)
+    mask = mask | seen_in_depth.added
+    # Depth down a gap is not the surface the pad rests on, in the mask or not.
+    off_surface = mask | seen_in_depth.off_face
     skeleton = thin(mask)
     pixels = np.argwhere(skeleton)
-    lifted = lift_pixels(pixels, depth_m, K, X_WC, exclude=mask, params=params)
+    lifted = lift_pixels(pixels, depth_m, K, X_WC, exclude=off_surface, params=params)
     p_img = np.full((*mask.shape, 3), np.nan)
     p_img[pixels[:, 0], pixels[:, 1]] = lifted.p_W
 
@@ -195,16 +205,16 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
         return 1e3 * _polyline_length(p_img[edge_pixels[:, 0], edge_pixels[:, 1]])
 
     skeleton, graph = prune_spurs(skeleton, world_length_mm, params.spur_prune_mm)
-    outline_W = top_face_outline_W(mask, depth_m, K, X_WC, params)
     joins = find_joins(graph, p_img, params.join_gap_mm / 1e3, params.join_angle_deg,
                        params.join_reach_mm / 1e3,
                        lambda a, b: segment_leaves_outline(a, b, outline_W),
                        params.join_offset_mm / 1e3)
     if joins:
         skeleton, graph = _joined(skeleton, joins, p_img, lambda new: lift_pixels(
-            new, depth_m, K, X_WC, exclude=mask, params=params).p_W)
+            new, depth_m, K, X_WC, exclude=off_surface, params=params).p_W)
     graph = merge_close_branch_points(graph, world_length_mm, params.branch_merge_mm)
-    plan = ContactPlan(skeleton=skeleton, part_outline_W=outline_W, joins=len(joins))
+    plan = ContactPlan(skeleton=skeleton, part_outline_W=outline_W, joins=len(joins),
+                       depth_gaps=seen_in_depth.added)
     keep = [i for i, (a, b) in enumerate(graph.edge_nodes)
             if not (graph.node_kind[a] == KEY_END and graph.node_kind[b] == KEY_END
                     and world_length_mm(graph.edges[i]) < params.min_isolated_edge_mm)]
@@ -244,7 +254,7 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
 
     # The sensor is oriented by the surface over about its own view, not the position window.
     slot_pixels = np.array([slot["pixel"] for slot in slots.values()]).reshape(-1, 2)
-    view = lift_pixels(slot_pixels, depth_m, K, X_WC, exclude=mask, params=params,
+    view = lift_pixels(slot_pixels, depth_m, K, X_WC, exclude=off_surface, params=params,
                        window_px=params.normal_window_px)
     inlier_m = params.depth_inlier_mm / 1e3
     for (key, slot), n, p_view in zip(slots.items(), view.n_W, view.p_W):

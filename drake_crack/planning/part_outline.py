@@ -4,12 +4,12 @@ The active method sends the pad along visual cracks; where a crack runs to the p
 pad hangs over that edge, and the gel wrapping round it looks like a crack wall. The passive
 raster knows the part it scans; the active method learns it from the camera: depth pixels are
 lifted to the world through the believed camera pose, the top face is the level the visual
-crack pixels' surroundings lie on (within ``planner.top_face_tolerance_mm``; the crack pixels
-themselves may see into the gap), its connected region around them (cracks closed) is fitted
-with the minimum-area rectangle. Parts are boxes here (``StructureSpec``); a
-non-rectangular top would need the region's contour instead. The outline carries the hand-eye
-error of the camera (≈ 1–2 mm at the part), which is why its users test bands, not lines.
-Pure functions.
+crack pixels' surroundings lie on (within ``planner.top_face_tolerance_mm`` of their top; the
+crack pixels themselves, and round a wide gap some of their surroundings, see into the gap),
+its connected region around them (cracks closed) is fitted with the minimum-area rectangle.
+Parts are boxes here (``StructureSpec``); a non-rectangular top would need the region's
+contour instead. The outline carries the hand-eye error of the camera (≈ 1–2 mm at the part),
+which is why its users test bands, not lines. Pure functions.
 """
 
 from __future__ import annotations
@@ -19,6 +19,11 @@ import numpy as np
 from pydrake.math import RigidTransform
 
 from drake_crack.scenario import PlannerConfig
+
+
+# The ring's top: a face a tenth of the ring sees is enough, and noise above it (the depth's σ
+# is 0.4 mm at the camera's 0.3 m) stays well inside the tolerance band.
+RING_TOP_PERCENTILE = 90.0
 
 
 def lift_to_world(depth_m: np.ndarray, K: np.ndarray, X_WC: RigidTransform) -> np.ndarray:
@@ -48,7 +53,11 @@ def top_face_outline_W(crack_mask: np.ndarray, depth_m: np.ndarray, K: np.ndarra
     ring = far & ~near & valid
     if not ring.any():
         return np.zeros((0, 3))
-    level = float(np.median(p_W[..., 2][ring]))
+    ring_z = p_W[..., 2][ring]
+    # Ring pixels that see down a gap are not the face (a mask along the middle of a gap wider
+    # than the ring: most of its ring is the gap's floor): the face is the ring's top band.
+    top = float(np.percentile(ring_z, RING_TOP_PERCENTILE))
+    level = float(np.median(ring_z[ring_z >= top - params.top_face_tolerance_mm / 1000.0]))
     with np.errstate(invalid="ignore"):
         face = valid & (np.abs(p_W[..., 2] - level) <= params.top_face_tolerance_mm / 1000.0)
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (params.top_face_close_px,

@@ -1,5 +1,6 @@
 """The contact plan drawn over the camera image, like the paper's Fig. 1: the visual mask
-(translucent blue), its skeleton (yellow), key points (red), contacts (green) with the sensor's
+(translucent blue) and the open gaps the depth added to it (translucent orange), its skeleton
+(yellow), key points (red), contacts (green) with the sensor's
 footprint (the 14 × 10.5 mm view, projected through the believed camera pose), and the part's
 top-face outline estimated from depth (magenta)."""
 
@@ -22,6 +23,8 @@ def plan_overlay(rgb: np.ndarray, mask: np.ndarray, plan: ContactPlan, K: np.nda
     image = cv2.cvtColor(np.ascontiguousarray(rgb[..., :3]), cv2.COLOR_RGB2BGR)
     tint = image.copy()
     tint[np.asarray(mask, bool)] = (255, 120, 0)
+    if plan.depth_gaps is not None:
+        tint[plan.depth_gaps] = (0, 140, 255)
     image = cv2.addWeighted(tint, 0.45, image, 0.55, 0)
     if plan.skeleton is not None:
         image[plan.skeleton] = (0, 230, 255)

@@ -91,8 +91,14 @@ EDGE_SMOOTHING_PX = 3.0
 MAX_HOLE_AREA_PX2 = np.pi * (2 * RIM_BLUR_PX) ** 2
 # The gel falls into a gap along its rims: of the slope across them (weighted by its size), at
 # least this share falls into the region. A gap's regions read +1.0 in the renders, the pressed
-# part beside them −1.0 (``tests/test_wide_gap.py``'s frames).
-MIN_FALLING_SHARE = 0.5
+# part beside them −1.0 (``tests/test_wide_gap.py``'s frames). A tilted shallow press over a
+# narrow crack reads between: the gel falls into the crack from the deep side and off the
+# part where the pad lifts, and the flat part between took the crack's rim for a wall (0.50–0.64
+# on five held-out views of the varied set, a quarter to three quarters of a frame each,
+# presses tilted 3–4° and 0.16–0.44 mm deep). In the training splits
+# of the varied and wide varied sets the 27 regions that were gaps read 0.84 and over (26 over
+# 0.97), and none of the 14 read 0.5–0.8 was more than 0.56 crack (a scratch script's count).
+MIN_FALLING_SHARE = 0.8
 # The resultant of the directions into the region along its rims, over their sum (weighted by the
 # fall): a gap across the view reads 0.07, one turning by 40° 0.25, one ending in the view
 # 0.28–0.34; one wall alone — a part's edge, a gap whose other wall is off the view — 1.0, a
