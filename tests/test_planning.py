@@ -412,9 +412,9 @@ def _gaps_of(mask, depth, params=PARAMS):
 
 def test_the_depth_finds_an_open_gap_beside_the_visual_mask():
     """An 8 mm gap 60 mm long whose depth reads the table 12 mm down, the visual mask over its
-    first 10 mm: the gap is found (over 0.8 of it, nothing outside it); a 2 mm gap is seen below
-    the face but is under ``depth_gap_min_width_mm``; one within the outline's band is not
-    looked at; a flat part, a missing outline and ``depth_gaps`` off give none."""
+    first 10 mm: the gap is found (over 0.8 of it, nothing outside it); a 2 mm gap (under
+    ``depth_gap_min_width_mm``) and one within the outline's band are not; a flat part, a
+    missing outline and ``depth_gaps`` off give none."""
     narrow = (420, 420 + int(round(2 * PX_PER_MM)), 560, 700)
     left_px = K[0, 2] - 0.06 / 0.321 * K[0, 0]            # the box's left side
     near_edge = (280, 280 + 2 * HALF_8MM, int(left_px) + 2, int(left_px + 4 * PX_PER_MM))
@@ -424,8 +424,10 @@ def test_the_depth_finds_an_open_gap_beside_the_visual_mask():
     strip = _rows_cols(GAP_8MM)
     assert (found.added & strip).sum() > 0.8 * (strip & ~mask).sum()
     assert not (found.added & (~strip | mask)).any()
-    assert found.off_face[_rows_cols(narrow)].mean() > 0.5
-    assert not found.off_face[_rows_cols(near_edge)].any() and found.added.any()
+    assert found.added.any()
+    for box in (narrow, near_edge):                  # not added, nor left out of the lifting
+        assert not (found.added | found.off_face)[_rows_cols(box)].any()
+    assert found.off_face[strip].mean() > 0.9
     assert not _gaps_of(mask, _box_with_gaps([]))[0].added.any()
     from drake_crack.planning.depth_gaps import find_depth_gaps
     assert not find_depth_gaps(mask, depth, K, X_WC, np.zeros((0, 3)), PARAMS).added.any()
@@ -489,3 +491,18 @@ def test_an_open_gap_the_visual_mask_misses_is_planned_from_the_depth():
     assert not off.depth_gaps.any() and not off.wide_edges
     x_W = off.edges[0][:, 0]
     assert x_W.max() - x_W.min() < 0.012
+
+
+def test_depth_down_a_gaps_sloping_sides_is_not_fitted_for_the_contacts():
+    """An 8 mm gap whose sides fall 2.5 mm over 3 mm before its floor (too shallow to be gap,
+    deeper than the lifting's inlier band): the contacts still lie on the top face, within
+    0.3 mm, because the depth below the face is left out of the planes they are lifted onto."""
+    side = int(round(3 * PX_PER_MM))
+    r0, r1, c0, c1 = GAP_8MM
+    depth = _box_with_gaps([(r0 - side, r0, c0, c1), (r1, r1 + side, c0, c1)], drop_m=0.0025)
+    depth[r0:r1, c0:c1] += 0.012
+    mask = _rows_cols((357, 363, c0, c0 + int(round(10 * PX_PER_MM))))
+    plan = plan_contacts(mask, depth, K, X_WC, PARAMS)
+    assert plan.wide_edges and len(plan.contacts) >= 3
+    for contact in plan.contacts:
+        assert contact.p_W[2] == pytest.approx(0.012, abs=0.0003)

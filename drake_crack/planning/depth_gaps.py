@@ -46,9 +46,11 @@ HOLE_WIDTHS = 2.0
 @dataclass(frozen=True)
 class DepthGaps:
     """(H, W) bool masks of one capture: ``added`` the open gaps less the visual mask (what the
-    contacts are planned on besides it); ``off_face`` the pixels of the face, less its edge band,
-    whose depth lies more than ``depth_inlier_mm`` below its plane, opened or not (depth down a
-    gap or its sloping sides, which a fit to the surface must leave out)."""
+    contacts are planned on besides it); ``off_face`` the pixels near those gaps whose depth lies
+    more than half ``depth_inlier_mm`` below the face's plane: depth down a gap or its sloping
+    sides, which a fit to the surface must leave out — all of it, or a window left with only the
+    sides' shallowest pixels fits them (the lifting takes a window whose depth spreads over half
+    its band for another surface)."""
 
     added: np.ndarray
     off_face: np.ndarray
@@ -127,7 +129,6 @@ def find_depth_gaps(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: 
                                     params.top_face_tolerance_mm / 1e3)
     with np.errstate(invalid="ignore"):
         deep = on_face & (below_m > params.depth_gap_mm / 1e3)
-        off_face = on_face & (below_m > params.depth_inlier_mm / 1e3)
     width_px = params.depth_gap_min_width_mm / 1e3 * px_per_m
     opened = cv2.morphologyEx((deep | (face & ~on_face)).astype(np.uint8), cv2.MORPH_OPEN,
                               _disc(round((width_px - 1) / 2)))
@@ -137,10 +138,14 @@ def find_depth_gaps(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: 
     holds_depth[0] = False
     gaps = holds_depth[labels]
     if not gaps.any():
-        return DepthGaps(empty, off_face)
+        return DepthGaps(empty, empty)
     closed = cv2.morphologyEx((mask | gaps).astype(np.uint8), cv2.MORPH_CLOSE,
                               _disc(round(CLOSE_WIDTHS * width_px / 2))) > 0
     near = cv2.dilate(gaps.astype(np.uint8), _disc(round(HOLE_WIDTHS * width_px))) > 0
     joined = mask | gaps | (closed & near)
     joined |= _holes_near(joined, near)
+    # Only near a gap: elsewhere the pixels that far below are the depth's noise tail, and
+    # leaving out one side of it would tilt the fits.
+    with np.errstate(invalid="ignore"):
+        off_face = near & on_face & (below_m > params.depth_inlier_mm / 2e3)
     return DepthGaps(joined & ~mask, off_face)
