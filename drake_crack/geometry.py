@@ -1,10 +1,11 @@
 """Geometry shared by the camera, the GelSight and the planner: pinhole projection of points and
 structure-frame polygons into an image (the RealSense and the GelSight webcam), and the seeded
 calibration error between a pose the pipeline believes (camera hand-eye, GelSight mount) and the
-true one the simulation uses."""
+true one the simulation uses; and the disc of pixels the image morphology of each uses."""
 
 from __future__ import annotations
 
+import cv2
 import numpy as np
 import shapely
 from pydrake.common.eigen_geometry import AngleAxis
@@ -13,6 +14,12 @@ from skimage.draw import line as draw_line
 from skimage.draw import polygon as draw_polygon
 
 from drake_crack.scenario import PoseErrorConfig
+
+def disc(radius_px: int) -> np.ndarray:
+    """A disc-shaped structuring element of ``radius_px`` (at least one pixel across)."""
+    radius_px = max(int(radius_px), 0)
+    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
+
 
 # Streams of the scenario's random seed, one per calibrated pose.
 CAMERA_STREAM = 0xCA11B

@@ -9,7 +9,10 @@ from pydrake.systems.sensors import ImageDepth32F
 
 from drake_crack.planning.contacts import (EMPTY_MASK_MESSAGE, footprint_coverage,
                                            plan_contacts, select_along, spacing_m)
+from drake_crack.planning.depth_gaps import find_depth_gaps
 from drake_crack.planning.lifting import DepthError
+from drake_crack.planning.part_outline import top_face_outline_W
+from drake_crack.planning.picture import plan_overlay
 from drake_crack.skeleton import KEY_BRANCH, KEY_END, skeleton_graph, thin
 from drake_crack.planning.system import ContactPlanner
 from drake_crack.scenario import PlannerConfig, load_scenario
@@ -238,7 +241,7 @@ def test_top_face_outline_is_the_part_rectangle_under_the_cracks():
     """A 120 × 80 mm box, 12 mm high, yawed 15°, on a table: the outline from depth alone lies
     within a pixel's footprint of its true sides; the cracks' own depth (into the gap) is
     not taken for the top's level."""
-    from drake_crack.planning.part_outline import distance_to_outline, top_face_outline_W
+    from drake_crack.planning.part_outline import distance_to_outline
 
     table = plane_depth(noise_m=0.0)
     t_top, p_top = _top_at(0.012)
@@ -403,9 +406,6 @@ def _rows_cols(box) -> np.ndarray:
 
 
 def _gaps_of(mask, depth, params=PARAMS):
-    from drake_crack.planning.depth_gaps import find_depth_gaps
-    from drake_crack.planning.part_outline import top_face_outline_W
-
     outline = top_face_outline_W(mask, depth, K, X_WC, params)
     return find_depth_gaps(mask, depth, K, X_WC, outline, params), outline
 
@@ -429,7 +429,6 @@ def test_the_depth_finds_an_open_gap_beside_the_visual_mask():
         assert not (found.added | found.off_face)[_rows_cols(box)].any()
     assert found.off_face[strip].mean() > 0.9
     assert not _gaps_of(mask, _box_with_gaps([]))[0].added.any()
-    from drake_crack.planning.depth_gaps import find_depth_gaps
     assert not find_depth_gaps(mask, depth, K, X_WC, np.zeros((0, 3)), PARAMS).added.any()
     assert not _gaps_of(mask, depth, replace(PARAMS, depth_gaps=False))[0].added.any()
 
@@ -472,8 +471,6 @@ def test_an_open_gap_the_visual_mask_misses_is_planned_from_the_depth():
     """The 8 mm gap with the visual mask over its first 10 mm: the plan's edge runs its whole
     length, touched as a wide gap, every contact on the top face, the depth's part drawn orange
     in the plan's picture; with ``depth_gaps`` off the plan is the mask's."""
-    from drake_crack.planning.picture import plan_overlay
-
     depth = _box_with_gaps([GAP_8MM])
     mask = _rows_cols((357, 363, GAP_8MM[2], GAP_8MM[2] + int(round(10 * PX_PER_MM))))
     plan = plan_contacts(mask, depth, K, X_WC, PARAMS)

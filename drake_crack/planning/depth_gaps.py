@@ -32,7 +32,7 @@ import cv2
 import numpy as np
 from pydrake.math import RigidTransform
 
-from drake_crack.geometry import project_points
+from drake_crack.geometry import disc, project_points
 from drake_crack.planning.part_outline import lift_to_world
 from drake_crack.scenario import PlannerConfig
 
@@ -54,12 +54,6 @@ class DepthGaps:
 
     added: np.ndarray
     off_face: np.ndarray
-
-
-def _disc(radius_px: int) -> np.ndarray:
-    """A disc-shaped structuring element of ``radius_px``."""
-    radius_px = max(int(radius_px), 0)
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
 
 
 def below_face_m(p_W: np.ndarray, level_m: float, inlier_m: float) -> np.ndarray:
@@ -92,7 +86,7 @@ def face_pixels(shape: tuple[int, int], K: np.ndarray, X_WC: RigidTransform,
         return face > 0, 0.0
     px_per_m = float(K[0, 0]) / float(np.median(corners_C[:, 2]))
     cv2.fillConvexPoly(face, np.round(project_points(corners_C, K)).astype(np.int32), 1)
-    return cv2.erode(face, _disc(round(band_m * px_per_m))) > 0, px_per_m
+    return cv2.erode(face, disc(round(band_m * px_per_m))) > 0, px_per_m
 
 
 def _holes_near(mask: np.ndarray, near: np.ndarray) -> np.ndarray:
@@ -131,7 +125,7 @@ def find_depth_gaps(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: 
         deep = on_face & (below_m > params.depth_gap_mm / 1e3)
     width_px = params.depth_gap_min_width_mm / 1e3 * px_per_m
     opened = cv2.morphologyEx((deep | (face & ~on_face)).astype(np.uint8), cv2.MORPH_OPEN,
-                              _disc(round((width_px - 1) / 2)))
+                              disc(round((width_px - 1) / 2)))
     count, labels = cv2.connectedComponents(opened, connectivity=8)
     holds_depth = np.zeros(count, bool)
     holds_depth[np.unique(labels[deep & (opened > 0)])] = True
@@ -140,8 +134,8 @@ def find_depth_gaps(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: 
     if not gaps.any():
         return DepthGaps(empty, empty)
     closed = cv2.morphologyEx((mask | gaps).astype(np.uint8), cv2.MORPH_CLOSE,
-                              _disc(round(CLOSE_WIDTHS * width_px / 2))) > 0
-    near = cv2.dilate(gaps.astype(np.uint8), _disc(round(HOLE_WIDTHS * width_px))) > 0
+                              disc(round(CLOSE_WIDTHS * width_px / 2))) > 0
+    near = cv2.dilate(gaps.astype(np.uint8), disc(round(HOLE_WIDTHS * width_px))) > 0
     joined = mask | gaps | (closed & near)
     joined |= _holes_near(joined, near)
     # Only near a gap: elsewhere the pixels that far below are the depth's noise tail, and

@@ -18,6 +18,7 @@ import cv2
 import numpy as np
 from pydrake.math import RigidTransform
 
+from drake_crack.geometry import disc
 from drake_crack.scenario import PlannerConfig
 
 
@@ -48,8 +49,8 @@ def top_face_outline_W(crack_mask: np.ndarray, depth_m: np.ndarray, K: np.ndarra
     on_crack = np.asarray(crack_mask, bool) & valid
     if not on_crack.any():
         return np.zeros((0, 3))
-    near, far = (cv2.dilate(on_crack.astype(np.uint8), cv2.getStructuringElement(
-        cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))).astype(bool) for r in params.crack_ring_px)
+    near, far = (cv2.dilate(on_crack.astype(np.uint8), disc(r)).astype(bool)
+                 for r in params.crack_ring_px)
     ring = far & ~near & valid
     if not ring.any():
         return np.zeros((0, 3))

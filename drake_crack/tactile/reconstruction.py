@@ -46,7 +46,7 @@ from drake_crack.regions import region_centreline, region_outline
 from drake_crack.skeleton import skeleton_graph
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry, webcam_K
 from drake_crack.tactile.rims import departure, line_pixels, same_line, straight_rims
-from drake_crack.geometry import project_points
+from drake_crack.geometry import disc, project_points
 
 # Crack regions smaller than this (pixels) in a tactile mask are speckle, not cracks.
 MIN_REGION_PX = 30
@@ -291,8 +291,8 @@ def drop_contradicted_regions(masks: list[np.ndarray], X_WC: list[RigidTransform
     (0.33 mm). A region seen by a single touch, or covered by none, stays."""
     K = webcam_K(geometry)
     reach_m = np.hypot(geometry.view_width_m, geometry.view_height_m)  # farther: no overlap
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * tolerance_px + 1,) * 2)
-    near_crack = [cv2.dilate(np.asarray(m, np.uint8), kernel).astype(bool) for m in masks]
+    near_crack = [cv2.dilate(np.asarray(m, np.uint8), disc(tolerance_px)).astype(bool)
+                  for m in masks]
     X_CW = [X.inverse() for X in X_WC]
     out = []
     for i, mask in enumerate(masks):

@@ -48,6 +48,7 @@ from functools import cache
 import cv2
 import numpy as np
 
+from drake_crack.geometry import disc
 from drake_crack.scenario import WideGapConfig
 from drake_crack.station.gelsight import GELSIGHT, GelSightGeometry
 from drake_crack.station.gelsight_image import TactileRenderer
@@ -95,7 +96,7 @@ MAX_HOLE_AREA_PX2 = np.pi * (2 * RIM_BLUR_PX) ** 2
 # narrow crack reads between: the gel falls into the crack from the deep side and off the
 # part where the pad lifts, and the flat part between took the crack's rim for a wall (0.50–0.64
 # on five held-out views of the varied set, a quarter to three quarters of a frame each,
-# presses tilted 3–4° and 0.16–0.44 mm deep). In the training splits
+# presses tilted 2.7–4.1° and 0.16–0.44 mm deep). In the training splits
 # of the varied and wide varied sets the 27 regions that were gaps read 0.84 and over (26 over
 # 0.97), and none of the 14 read 0.5–0.8 was more than 0.56 crack (a scratch script's count).
 MIN_FALLING_SHARE = 0.8
@@ -128,11 +129,6 @@ def _wide_blur(image: np.ndarray, sigma_px: float) -> np.ndarray:
     return cv2.resize(small, (w, h), interpolation=cv2.INTER_LINEAR)
 
 
-def _disc(radius_px: int) -> np.ndarray:
-    """A disc-shaped structuring element of ``radius_px``."""
-    return cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius_px + 1, 2 * radius_px + 1))
-
-
 def gel_slope(image: np.ndarray, flat: np.ndarray, colour_per_gradient: np.ndarray
               ) -> np.ndarray:
     """(H, W, 2) float32: the gel's slope (d height / d column, d height / d row; up is towards
@@ -155,7 +151,7 @@ def marker_pixels(picture: np.ndarray) -> np.ndarray:
     value = picture.max(axis=2)
     around = _wide_blur(value, BACKGROUND_SIGMA_PX)
     dark = (value < MARKER_DARKNESS * around).astype(np.uint8)
-    return cv2.dilate(dark, _disc(MARKER_RING_PX)) > 0
+    return cv2.dilate(dark, disc(MARKER_RING_PX)) > 0
 
 
 def _with_small_holes(region: np.ndarray) -> np.ndarray:
@@ -235,7 +231,7 @@ def find_wide_gaps(image: np.ndarray, config: WideGapConfig,
     departed = np.abs(departure(picture)).sum(axis=2)
     departed[markers] = 0.0
     rims = departed > max(config.min_deviation, RIM_OVER_MEDIAN * float(np.median(departed)))
-    flat = cv2.dilate(rims.astype(np.uint8), _disc(SEAL_PX)) == 0
+    flat = cv2.dilate(rims.astype(np.uint8), disc(SEAL_PX)) == 0
     count, labels, stats, _ = cv2.connectedComponentsWithStats(flat.astype(np.uint8),
                                                                connectivity=4)
     min_width_px = config.min_width_mm * 1e-3 / geometry.pixel_m
@@ -276,5 +272,5 @@ def with_wide_gaps(network_mask: np.ndarray, gaps: np.ndarray) -> np.ndarray:
         gap = labels == label
         if network_mask[gap].mean() < NETWORK_SEES_SHARE:
             replace |= gap
-    near = cv2.dilate(replace.astype(np.uint8), _disc(int(REPLACE_NEAR_PX))) > 0
+    near = cv2.dilate(replace.astype(np.uint8), disc(int(REPLACE_NEAR_PX))) > 0
     return (network_mask & ~near) | gaps
