@@ -389,7 +389,11 @@ class PlannerConfig:
     ``join_offset_mm`` of it, the gap on the part's top face — are joined into one chain (a crack the mask threshold cut).
 
     Depth is fitted over ``depth_window_px`` for positions and ``normal_window_px`` for the
-    surface normal (about the sensor's view), windows doubling up to ``max_depth_window_px`` where
+    surface normal (61 px: 21 mm at the camera's 0.32 m, about the pad's face, 18 × 14.5 mm,
+    which rests on the surface across it; over 41 px, the view's 14 mm, the D435-like depth's
+    noise tilted the planned pads from the true face by 0.6–1.4° at the median and up to
+    1.4–8.3°, over 61 px by 0.3–0.7° and up to 0.6–1.4°, on the 3 and 8 mm width specs and s01,
+    s05 — the hand-eye error alone is 0.3°), windows doubling up to ``max_depth_window_px`` where
     fewer than ``min_window_points`` depths are valid; depth more than ``depth_inlier_mm`` off a
     window's plane is another surface (the floor past a part's edge; 2 mm is five times the
     D435i's depth σ at the camera's 0.3 m).
@@ -418,7 +422,7 @@ class PlannerConfig:
     join_reach_mm: float = 2.0
     join_offset_mm: float = 1.5
     depth_window_px: int = 21
-    normal_window_px: int = 41
+    normal_window_px: int = 61
     max_depth_window_px: int = 161
     min_window_points: int = 30
     depth_inlier_mm: float = 2.0

@@ -10,7 +10,7 @@ from pydrake.systems.sensors import ImageDepth32F
 from drake_crack.planning.contacts import (EMPTY_MASK_MESSAGE, footprint_coverage,
                                            plan_contacts, select_along, spacing_m)
 from drake_crack.planning.depth_gaps import find_depth_gaps
-from drake_crack.planning.lifting import DepthError
+from drake_crack.planning.lifting import DepthError, lift_pixels
 from drake_crack.planning.part_outline import top_face_outline_W
 from drake_crack.planning.picture import plan_overlay
 from drake_crack.skeleton import KEY_BRANCH, KEY_END, skeleton_graph, thin
@@ -134,6 +134,31 @@ def test_a_crack_near_the_part_edge_is_touched_square_to_the_top_face():
         assert np.rad2deg(np.arccos(np.clip(c.R_W[:, 2] @ [0, 0, -1], -1, 1))) < 3.0
     truth = [lift_exact(np.asarray(SHAPES["line"][0][0], float))]
     assert _distance_to_polylines(np.array([c.p_W for c in plan.contacts]), truth).max() < 0.001
+
+
+def test_the_pad_is_oriented_by_the_face_over_its_own_size():
+    """On a flat face under depth noise like a D435's (0.5 mm, 1 mm steps), the pads lie within
+    0.47° of it at the median over two shapes and two noise draws (over the view-sized 41 px
+    window, 0.52–0.89° each)."""
+    tilts = []
+    for shape in ("line", "Y"):
+        for seed in (0, 1):
+            plan = plan_contacts(draw(SHAPES[shape][0]), plane_depth(seed=seed), K, X_WC, PARAMS)
+            tilts += [np.rad2deg(np.arccos(np.clip(c.R_W[:, 2] @ [0, 0, -1], -1, 1)))
+                      for c in plan.contacts]
+    assert np.median(tilts) < 0.47
+
+
+def test_a_window_two_fifths_over_the_floor_fits_the_top_face():
+    """Pad-sized windows 8 px inside a part's edge, the floor 10 mm down filling two fifths
+    of each: every normal within 3° of the top face's (comparing the candidate planes through
+    three points before refitting them picked a ramp through both, 29° off, at one of them)."""
+    mask = draw(SHAPES["line"][0])
+    depth = plane_depth()
+    depth[385:] += 0.010
+    pixels = np.array([[377, col] for col in range(300, 1000, 10)])
+    n_W = lift_pixels(pixels, depth, K, X_WC, exclude=mask, params=PARAMS, window_px=61).n_W
+    assert np.rad2deg(np.arccos(np.clip(n_W[:, 2], -1, 1))).max() < 3.0
 
 
 def test_missing_depth_is_bridged_by_plane_fits():

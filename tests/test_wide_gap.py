@@ -60,6 +60,22 @@ def test_a_wide_gap_found_lies_between_its_walls(width_mm, angle_deg, offset_mm)
     assert abs(across_m[found].max() - width_mm * 1e-3 / 2) < 0.0002
 
 
+@pytest.mark.parametrize("press_mm", [0.3, 0.6, 1.0])
+def test_a_deeper_press_leaves_the_walls_where_they_are(press_mm):
+    """Each wall of a 6 mm gap is found within 1.5 px (0.03 mm) of where the webcam sees it, at
+    a light and at deep presses: the deeper the press, the farther the rim spreads both ways
+    from the wall (a band of fixed width read them 2–7 px inside the gap)."""
+    gap = _strip(0.0, 0.006, 0.0)
+    height = np.where(gap, 0.0, press_mm * 1e-3).astype(np.float32)
+    found = find_wide_gaps(RENDERER.render(height, np.random.default_rng(1)),
+                           WideGapConfig()).gaps
+    rows = np.nonzero(found[:, GELSIGHT.image_width_px // 2])[0]
+    centre_px = webcam_K()[1, 2]
+    wall_px = 0.003 / GELSIGHT.pixel_m * RENDERER.magnification(height)
+    assert abs(centre_px - rows.min() - wall_px) < 1.5
+    assert abs(rows.max() - centre_px - wall_px) < 1.5
+
+
 def _iou(found: np.ndarray, truth: np.ndarray) -> float:
     return float((found & truth).sum() / (found | truth).sum())
 

@@ -10,12 +10,13 @@ Orientation: the view's long side is turned parallel to the vector towards the n
 as in the paper — but only among contacts on the same edge(s), so a parallel crack nearby cannot
 turn the sensor across its own crack. On a wide crack (``planner.wide_gap_share``) the view is
 turned across it instead, so that both walls fall inside it, and its contacts are spaced by the
-short side. The pad normal is opposite the local surface normal fitted
-to the depth, so tilted and curved surfaces are touched perpendicularly (the paper's future work).
-A contact sits on the surface its position window fits, unless that plane lies more than the
-inlier band off the plane of the view-sized window (``normal_window_px``): the pad rests on the
-surface across its view, and a small window over a wide gap the visual mask covers only in part
-holds mostly the camera's depth down the gap (measured: 3 mm low over a 5 mm gap). The mask
+short side. The pad normal is opposite the surface normal fitted to the top face's depth (all
+the depth where the plan has no outline) over about the pad's size (``normal_window_px``), so tilted and curved surfaces are touched
+perpendicularly (the paper's future work). A contact sits on the surface its position window
+fits, unless that plane lies more than the inlier band off that pad-sized window's plane: the
+pad rests on the surface across its face, and a small window over a wide gap the visual
+mask covers only in part holds mostly the camera's depth down the gap (measured: 3 mm low over
+a 5 mm gap). The mask
 planned on is the visual one with the open gaps the depth sees beside it
 (``planning.depth_gaps``): the network misses most of an 8 mm crack.
 
@@ -30,7 +31,7 @@ import cv2
 import numpy as np
 from pydrake.math import RigidTransform
 
-from drake_crack.planning.depth_gaps import find_depth_gaps
+from drake_crack.planning.depth_gaps import face_pixels, find_depth_gaps
 from drake_crack.planning.lifting import DepthError, lift_pixels
 from drake_crack.planning.part_outline import segment_leaves_outline, top_face_outline_W
 from drake_crack.planning.skeleton import find_joins, merge_close_branch_points, prune_spurs
@@ -97,7 +98,7 @@ class ContactPlan:
     capture_time_s: float = float("nan")     # of the capture it was planned from (the system's)
     joins: int = 0                           # fragments joined across gaps (``find_joins``)
     wide_edges: set[int] = field(default_factory=set)   # touched with the view turned across
-    # Contacts lifted onto the view-sized window's plane, their position window's lying off it
+    # Contacts lifted onto the pad-sized window's plane, their position window's lying off it
     lifted_over_view: set[int] = field(default_factory=set)
     # Pixels planned on that the visual mask left out: open gaps the depth sees (``depth_gaps``)
     depth_gaps: np.ndarray | None = None
@@ -252,10 +253,18 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
                 slots[u]["neighbours"].add(v)
                 slots[v]["neighbours"].add(u)
 
-    # The sensor is oriented by the surface over about its own view, not the position window.
+    # The sensor is oriented by the surface over about its own size, not the position window,
+    # and by the top face alone: near the part's edge that window holds the floor past it as
+    # well, which the pad does not rest on — fitted to the floor, the check below would move a
+    # contact 5 mm inside the edge onto it, 10 mm low. Without an outline (or no depth on it)
+    # the windows hold whatever depth there is.
     slot_pixels = np.array([slot["pixel"] for slot in slots.values()]).reshape(-1, 2)
-    view = lift_pixels(slot_pixels, depth_m, K, X_WC, exclude=off_surface, params=params,
-                       window_px=params.normal_window_px)
+    on_face, _ = face_pixels(mask.shape, K, X_WC, outline_W, 0.0)
+    off_face = ~on_face
+    if not (on_face & ~off_surface & np.isfinite(depth_m) & (depth_m > 0)).any():
+        off_face = np.zeros_like(on_face)
+    view = lift_pixels(slot_pixels, depth_m, K, X_WC, exclude=off_surface | off_face,
+                       params=params, window_px=params.normal_window_px)
     inlier_m = params.depth_inlier_mm / 1e3
     for (key, slot), n, p_view in zip(slots.items(), view.n_W, view.p_W):
         r, c = slot["pixel"]

@@ -8,9 +8,9 @@ pixels fall back to explicit 3-D plane fits over windows that double in size, an
 plane of all valid depth. An explicit fit is the window's consensus plane: a window reaching over
 a part's edge holds the floor beyond it too, ten millimetres down, and a least-squares plane
 through both tilts by tens of degrees (trimming its outliers afterwards keeps the tilt, since
-every residual is large); of planes through three of the window's points, the one its points'
-depth lies closest to (squared differences, capped at ``inlier_m``) does not, and is refitted to
-the points within ``inlier_m`` of it. Box fits whose depth strays from their plane by more than
+every residual is large); of planes through three of the window's points, each refitted to the
+points within ``inlier_m`` of it, the one its points' depth lies closest to (squared differences,
+capped at ``inlier_m``) does not, and is refitted twice more the same way. Box fits whose depth strays from their plane by more than
 half that band (RMS) take the explicit fits. The same plane gives the surface normal, which orients the sensor (the paper's
 future work: tilted and curved surfaces touched perpendicularly). All distances the planner
 uses are world-frame distances between lifted points, as in the paper.
@@ -215,13 +215,17 @@ def _fit_planes(pixels_rc: np.ndarray, depth: np.ndarray, valid: np.ndarray, K: 
 def _consensus_planes(pts: np.ndarray, good: np.ndarray, inlier_m: float
                       ) -> tuple[np.ndarray, np.ndarray]:
     """Per window of ``pts`` (N, P, 3, camera frame; ``good`` (N, P) marks the valid ones, at
-    least three), the best of planes through three valid points, refitted by least squares to
-    its points within ``inlier_m`` of it in depth, twice. Residuals are in depth, where the
-    camera's noise is: measured square to the plane, a steep ramp from the top face down to the
-    floor passes within millimetres of both. Best is the least truncated squared residual,
-    Σ min(r², inlier_m²), not the most inliers: a ramp can hold as many points within the band
-    as the top face alone, but spread across it, where the top face's lie close. Triples are
-    drawn with a fixed seed: the same depth gives the same planes."""
+    least three), the best of planes through three valid points, each first refitted by least
+    squares to its points within ``inlier_m`` of it in depth; the best refitted twice more the
+    same way. Residuals are in depth, where the camera's noise is: measured square to the plane,
+    a steep ramp from the top face down to the floor passes within millimetres of both. Best is
+    the least truncated squared residual, Σ min(r², inlier_m²), not the most inliers: a ramp can
+    hold as many points within the band as the top face alone, but spread across it, where the
+    top face's lie close. Candidates are compared refitted: a plane through three points of
+    1 mm-quantised depth is itself a few degrees off its surface, and with the floor past a
+    part's edge in two fifths of the window such a triple on the top face cost more than a ramp
+    through both (29° off, in ``tests/test_planning.py``'s view over an edge). Triples are drawn
+    with a fixed seed: the same depth gives the same planes."""
     rng = np.random.default_rng(0)
     keys = rng.random((len(pts), CONSENSUS_CANDIDATES, pts.shape[1]))
     keys[~np.broadcast_to(good[:, None, :], keys.shape)] = np.inf
@@ -231,6 +235,8 @@ def _consensus_planes(pts: np.ndarray, good: np.ndarray, inlier_m: float
     length = np.linalg.norm(normal, axis=2, keepdims=True)
     normal = normal / np.maximum(length, 1e-18)
     offset = -np.einsum("nci,nci->nc", normal, triples[:, :, 0])
+    inliers = good[:, None, :] & (_depth_residual(pts[:, None], normal, offset) <= inlier_m)
+    normal, offset = _candidate_refits(pts, inliers)
     residual = _depth_residual(pts[:, None], normal, offset)               # (N, C, P)
     cost = np.sum(good[:, None, :] * np.minimum(residual, inlier_m) ** 2, axis=2)
     cost[length[..., 0] < 1e-12] = np.inf              # collinear triples are no plane
@@ -239,6 +245,27 @@ def _consensus_planes(pts: np.ndarray, good: np.ndarray, inlier_m: float
     for _ in range(2):
         normal, offset, _ = _weighted_plane(pts, inliers.astype(float))
         inliers = good & (_depth_residual(pts, normal, offset) <= inlier_m)
+    return normal, offset
+
+
+def _candidate_refits(pts: np.ndarray, inliers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares planes (N, C, 3) normals and (N, C) offsets, normals towards the camera,
+    through each candidate's ``inliers`` (N, C, P) among its window's ``pts`` (N, P, 3), from
+    their moments (the windows' points are not copied per candidate)."""
+    # About the window's mean inlier, so that the moments' difference keeps its digits.
+    used = inliers.any(axis=1)[..., None]
+    origin = (pts * used).sum(axis=1, keepdims=True) / np.maximum(used.sum(axis=1), 1)[:, None]
+    local = pts - origin
+    weight = inliers.astype(float)
+    count = np.maximum(weight.sum(axis=2), 1e-12)[..., None]
+    centroid = weight @ local / count                                      # (N, C, 3)
+    outer = (local[..., :, None] * local[..., None, :]).reshape(*local.shape[:2], 9)
+    cov = ((weight @ outer) / count).reshape(*weight.shape[:2], 3, 3) \
+        - centroid[..., :, None] * centroid[..., None, :]
+    _, vectors = np.linalg.eigh(cov)
+    normal = vectors[..., 0]
+    normal *= np.where(normal[..., 2] > 0, -1.0, 1.0)[..., None]
+    offset = -np.einsum("nci,nci->nc", normal, centroid + origin)
     return normal, offset
 
 

@@ -22,7 +22,8 @@ other from opposite sides (``MAX_ONE_SIDEDNESS``: a part's edge, or one wall of 
 the view, falls the same way but from one side only) and it is at least ``min_width_mm`` wide
 with its walls. The walls need not be straight: a gap that bends or turns within the view, or
 ends in it, is one region. Each wall lies where the gel's fall across its rim is (its centroid,
-stretch by stretch along the rim); the mask is the region grown to it. A gap the network
+stretch by stretch along the rim, over a band reaching as far past the wall as the region's
+edge lies before it); the mask is the region grown to it. A gap the network
 already covers by half fills the holes of its mask; any other replaces what the network marked
 along it (``with_wide_gaps``).
 
@@ -33,8 +34,9 @@ the view, or the pad set along one wall), so the inspection decides by the part'
 
 Simplified: a region leaking through a break in its rim into the part beside it is read with the
 part's rims and not taken; forks of wide gaps are not tested. The gel's wrap over the edge
-(``TactileRenderParams.elastomer_blur_px``) is not modelled back; the walls' band
-(``WALL_BAND_PX``) is set so that they fall on the renderer's. On hardware the photometric
+(``TactileRenderParams.elastomer_blur_px``) is not modelled back: the wall is the middle of
+the rim's fall, as in the renderer, whose blur is symmetric about it; a real gel that drapes
+into the gap only would put it at the fall's part-side end. On hardware the photometric
 model is the simulated sensor's, since a sign is all it gives; a sensor whose LEDs sit elsewhere
 would need its own ``colour_per_gradient`` (``find_wide_gaps`` takes one; the segmenter passes
 none). Pure functions.
@@ -76,11 +78,22 @@ SEAL_PX = 3
 BACKGROUND_SIGMA_PX = 3 * RIM_BLUR_PX
 # Blurs over the flat gel's colour are computed this many times coarser (``_wide_blur``).
 WIDE_BLUR_STEP = 4
-# A region's rims are read within this many pixels outside it: a rim's shading lies within
-# ~20 px of the flat gel on either side, and where the walls are placed depends on where the
-# band is cut — at 28 px they lie within ±1 px of the renders' walls (at 24 px 1–4 px inside
-# them, at 32 px 1–3 px outside; ``tests/test_wide_gap.py``, ``tests/test_touch.py``).
+# Whether the gel falls into a region, and from which sides, is read across its rims within this
+# many pixels outside it (the thresholds below were set on this band).
 WALL_BAND_PX = 3.5 * RIM_BLUR_PX
+# A wall lies at the middle of the gel's fall across its rim, and the rim's departure spreads
+# as far onto the part past the wall as into the gap before it, the farther the deeper the
+# press: over a 6 or 8 mm gap the flat gel starts 25 px either side of the wall at a 0.3 mm
+# press, 27 px at 0.6 mm and 28–29 px at 1.0 mm (a scratch script on the renders). So the band a
+# wall is read over is grown to twice the wall's distance from the region, starting from
+# ``WALL_BAND_PX``, in ``WALL_STEPS`` steps (on renders of 4 and 8 mm gaps at 0.3–1.0 mm presses
+# it settles within half a pixel by the second), up to ``MAX_WALL_BAND_PX`` (about twice the
+# 28–29 px of a 1 mm press: 12 N, the top of the press range, on half the pad). A band of fixed width stopped
+# near the wall and read the walls 2–7 px inside the gap, the deeper the press the more; grown,
+# they lie within a pixel of the renders' at 0.3–1.0 mm (``tests/test_wide_gap.py``). The
+# walls' widths so read are larger than before, so a region's width is too (``min_width_px``).
+WALL_STEPS = 3
+MAX_WALL_BAND_PX = 2 * WALL_BAND_PX
 # A wall's place is read over stretches of its rim this long (σ, px; 0.35 mm): long enough that
 # the sensor's noise averages out, short enough to follow a wall that bends.
 WALL_STRETCH_PX = 16.0
@@ -184,25 +197,35 @@ def gap_region(region: np.ndarray, rims: np.ndarray, slope: np.ndarray, min_widt
     filled = _with_small_holes(region)
     inside = cv2.distanceTransform(filled, cv2.DIST_L2, 5)
     outside = cv2.distanceTransform(1 - filled, cv2.DIST_L2, 5)
-    band = (outside > 0) & (outside <= WALL_BAND_PX) & rims
-    if not band.any():
-        return None
+    # The grown band holds only the rims the region's edge lies on (as sealed into flat gel):
+    # another feature's rim farther out, a narrow crack beside the wall, is not this wall.
+    _, sealed = cv2.connectedComponents(cv2.dilate(rims.astype(np.uint8), disc(SEAL_PX)),
+                                        connectivity=8)
+    own = np.unique(sealed[(outside > 0) & (outside <= WALL_BAND_PX) & rims])
+    reach = ((outside > 0) & (outside <= MAX_WALL_BAND_PX) & rims
+             & np.isin(sealed, own[own > 0]))
     d_row, d_col = np.gradient(outside)
     norm = np.maximum(np.hypot(d_row, d_col), 1e-6)
-    into_col, into_row = -d_col[band] / norm[band], -d_row[band] / norm[band]
+    into_col, into_row = -d_col[reach] / norm[reach], -d_row[reach] / norm[reach]
     # The gel's height change per pixel stepping into the region: negative where it falls.
-    rise = slope[band, 0] * into_col + slope[band, 1] * into_row
-    if -rise.sum() < MIN_FALLING_SHARE * np.abs(rise).sum():
-        return None
+    rise = slope[reach, 0] * into_col + slope[reach, 1] * into_row
     fall = np.maximum(-rise, 0.0)
-    two_sided = np.hypot(fall @ into_col, fall @ into_row) / fall.sum() <= MAX_ONE_SIDEDNESS
-    wall_px = float(fall @ outside[band] / fall.sum())
+    distance = outside[reach]
+    near = distance <= WALL_BAND_PX
+    if fall[near].sum() <= 0.0 or -rise[near].sum() < MIN_FALLING_SHARE * np.abs(rise[near]).sum():
+        return None
+    two_sided = (np.hypot(fall[near] @ into_col[near], fall[near] @ into_row[near])
+                 / fall[near].sum() <= MAX_ONE_SIDEDNESS)
+    wall_px = 0.0
+    for _ in range(WALL_STEPS):
+        within = distance <= min(max(2.0 * wall_px, WALL_BAND_PX), MAX_WALL_BAND_PX)
+        wall_px = float(fall[within] @ distance[within] / fall[within].sum())
     if 2.0 * (float(inside.max()) + wall_px) < min_width_px:
         return None
     # Each wall where the fall across its rim is, stretch by stretch: the LEDs light the walls
     # of one gap differently, so their rims leave the flat gel at different distances.
     weight = np.zeros(region.shape, np.float32)
-    weight[band] = fall
+    weight[reach] = np.where(within, fall, 0.0)
     spread = cv2.GaussianBlur(weight, (0, 0), WALL_STRETCH_PX)
     local_px = (cv2.GaussianBlur(weight * outside, (0, 0), WALL_STRETCH_PX)
                 / np.maximum(spread, 1e-12))
@@ -236,11 +259,13 @@ def find_wide_gaps(image: np.ndarray, config: WideGapConfig,
                                                                connectivity=4)
     min_width_px = config.min_width_mm * 1e-3 / geometry.pixel_m
     # A region narrower than the gap less its two walls' bands is not one (and a region is at
-    # least as large as the square its width spans).
+    # least as large as the square its width spans). The bands of a shallow press: a deep one's
+    # are wider, and the few gaps this leaves unread lie at the least width, where the network
+    # reads them.
     min_side_px = max(min_width_px - 2 * WALL_BAND_PX, 1.0)
     slope = None
     # The band round a region and a pixel more each way for the distance transforms' edge.
-    margin = int(WALL_BAND_PX) + 2
+    margin = int(MAX_WALL_BAND_PX) + 2
     for label in range(1, count):
         x, y, w, h, area = stats[label]
         if min(w, h) < min_side_px or area < min_side_px ** 2:
