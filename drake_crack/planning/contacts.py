@@ -11,12 +11,12 @@ as in the paper — but only among contacts on the same edge(s), so a parallel c
 turn the sensor across its own crack. On a wide crack (``planner.wide_gap_share``) the view is
 turned across it instead, so that both walls fall inside it, and its contacts are spaced by the
 short side. The pad normal is opposite the surface normal fitted to the top face's depth (all
-the depth where the plan has no outline) over about the pad's size (``normal_window_px``), so tilted and curved surfaces are touched
-perpendicularly (the paper's future work). A contact sits on the surface its position window
-fits, unless that plane lies more than the inlier band off that pad-sized window's plane: the
-pad rests on the surface across its face, and a small window over a wide gap the visual
-mask covers only in part holds mostly the camera's depth down the gap (measured: 3 mm low over
-a 5 mm gap). The mask
+the depth where the plan has no outline) over about the pad's size (``normal_window_px``), so
+tilted and curved surfaces are touched perpendicularly (the paper's future work). A contact sits
+on the surface its position window fits, unless that plane lies more than the inlier band off
+that pad-sized window's plane: the pad rests on the surface across its face, and a small window
+over a wide gap the visual mask covers only in part holds mostly the camera's depth down the gap
+(measured: 3 mm low over a 5 mm gap). The mask
 planned on is the visual one with the open gaps the depth sees beside it
 (``planning.depth_gaps``): the network misses most of an 8 mm crack.
 

@@ -5,15 +5,16 @@ pixel is lifted onto a plane fitted to the valid, non-crack depth around it. The
 as a plane z(u, v) over a square window by least squares from box-filtered moments (constant time
 per pixel); where the window holds too few valid points, or only a strip of them along a hole, the
 pixels fall back to explicit 3-D plane fits over windows that double in size, and at last to the
-plane of all valid depth. An explicit fit is the window's consensus plane: a window reaching over
-a part's edge holds the floor beyond it too, ten millimetres down, and a least-squares plane
-through both tilts by tens of degrees (trimming its outliers afterwards keeps the tilt, since
-every residual is large); of planes through three of the window's points, each refitted to the
-points within ``inlier_m`` of it, the one its points' depth lies closest to (squared differences,
-capped at ``inlier_m``) does not, and is refitted twice more the same way. Box fits whose depth strays from their plane by more than
-half that band (RMS) take the explicit fits. The same plane gives the surface normal, which orients the sensor (the paper's
-future work: tilted and curved surfaces touched perpendicularly). All distances the planner
-uses are world-frame distances between lifted points, as in the paper.
+plane of all valid depth. An explicit fit is the window's consensus plane: a window reaching over a
+part's edge holds the floor beyond it too, ten millimetres down, and a least-squares plane through
+both tilts by tens of degrees (trimming its outliers afterwards keeps the tilt, since every
+residual is large); of planes through three of the window's points, each refitted to the points
+within ``inlier_m`` of it, the one its points' depth lies closest to (squared differences, capped
+at ``inlier_m``) does not, and is refitted twice more the same way. Box fits whose depth strays
+from their plane by more than half that band (RMS) take the explicit fits. The same plane gives the
+surface normal, which orients the sensor (the paper's future work: tilted and curved surfaces
+touched perpendicularly). All distances the planner uses are world-frame distances between lifted
+points, as in the paper.
 """
 
 from __future__ import annotations

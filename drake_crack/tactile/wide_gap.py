@@ -84,14 +84,15 @@ WALL_BAND_PX = 3.5 * RIM_BLUR_PX
 # A wall lies at the middle of the gel's fall across its rim, and the rim's departure spreads
 # as far onto the part past the wall as into the gap before it, the farther the deeper the
 # press: over a 6 or 8 mm gap the flat gel starts 25 px either side of the wall at a 0.3 mm
-# press, 27 px at 0.6 mm and 28–29 px at 1.0 mm (a scratch script on the renders). So the band a
-# wall is read over is grown to twice the wall's distance from the region, starting from
-# ``WALL_BAND_PX``, in ``WALL_STEPS`` steps (on renders of 4 and 8 mm gaps at 0.3–1.0 mm presses
-# it settles within half a pixel by the second), up to ``MAX_WALL_BAND_PX`` (about twice the
-# 28–29 px of a 1 mm press: 12 N, the top of the press range, on half the pad). A band of fixed width stopped
-# near the wall and read the walls 2–7 px inside the gap, the deeper the press the more; grown,
-# they lie within a pixel of the renders' at 0.3–1.0 mm (``tests/test_wide_gap.py``). The
-# walls' widths so read are larger than before, so a region's width is too (``min_width_px``).
+# press, 27 px at 0.6 mm and 28–29 px at 1.0 mm (a scratch script on the renders). So the band
+# a wall is read over is grown to twice the wall's distance from the region, starting from
+# ``WALL_BAND_PX``, in ``WALL_STEPS`` steps (on renders of 4 and 8 mm gaps at 0.3–1.0 mm
+# presses it settles within half a pixel by the second), up to ``MAX_WALL_BAND_PX`` (about
+# twice the 28–29 px of a 1 mm press: 12 N, the top of the press range, on half the pad). A
+# band of fixed width stopped near the wall and read the walls 2–7 px inside the gap, the
+# deeper the press the more; grown, they lie within a pixel of the renders' at 0.3–1.0 mm
+# (``tests/test_wide_gap.py``). The walls so read lie farther out than before, so a region
+# passes ``min_width_px`` a little narrower.
 WALL_STEPS = 3
 MAX_WALL_BAND_PX = 2 * WALL_BAND_PX
 # A wall's place is read over stretches of its rim this long (σ, px; 0.35 mm): long enough that
