@@ -260,10 +260,10 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
     # the windows hold whatever depth there is.
     slot_pixels = np.array([slot["pixel"] for slot in slots.values()]).reshape(-1, 2)
     on_face, _ = face_pixels(mask.shape, K, X_WC, outline_W, 0.0)
-    off_face = ~on_face
+    beyond_face = ~on_face
     if not (on_face & ~off_surface & np.isfinite(depth_m) & (depth_m > 0)).any():
-        off_face = np.zeros_like(on_face)
-    view = lift_pixels(slot_pixels, depth_m, K, X_WC, exclude=off_surface | off_face,
+        beyond_face = np.zeros_like(on_face)
+    view = lift_pixels(slot_pixels, depth_m, K, X_WC, exclude=off_surface | beyond_face,
                        params=params, window_px=params.normal_window_px)
     inlier_m = params.depth_inlier_mm / 1e3
     for (key, slot), n, p_view in zip(slots.items(), view.n_W, view.p_W):

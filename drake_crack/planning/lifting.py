@@ -237,27 +237,28 @@ def _consensus_planes(pts: np.ndarray, good: np.ndarray, inlier_m: float
     normal = normal / np.maximum(length, 1e-18)
     offset = -np.einsum("nci,nci->nc", normal, triples[:, :, 0])
     inliers = good[:, None, :] & (_depth_residual(pts[:, None], normal, offset) <= inlier_m)
-    normal, offset = _candidate_refits(pts, inliers)
+    normal, offset = _weighted_planes(pts, inliers)
     residual = _depth_residual(pts[:, None], normal, offset)               # (N, C, P)
     cost = np.sum(good[:, None, :] * np.minimum(residual, inlier_m) ** 2, axis=2)
     cost[length[..., 0] < 1e-12] = np.inf              # collinear triples are no plane
     best = np.argmin(cost, axis=1)
     inliers = good & (residual[np.arange(len(pts)), best] <= inlier_m)
     for _ in range(2):
-        normal, offset, _ = _weighted_plane(pts, inliers.astype(float))
+        normal, offset = _weighted_plane(pts, inliers.astype(float))
         inliers = good & (_depth_residual(pts, normal, offset) <= inlier_m)
     return normal, offset
 
 
-def _candidate_refits(pts: np.ndarray, inliers: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Least-squares planes (N, C, 3) normals and (N, C) offsets, normals towards the camera,
-    through each candidate's ``inliers`` (N, C, P) among its window's ``pts`` (N, P, 3), from
-    their moments (the windows' points are not copied per candidate)."""
-    # About the window's mean inlier, so that the moments' difference keeps its digits.
-    used = inliers.any(axis=1)[..., None]
+def _weighted_planes(pts: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Least-squares planes (N, C, 3) normals and (N, C) offsets, normals towards the camera (the
+    camera looks along +z_C; the visible side faces −z_C), through each window's ``pts``
+    (N, P, 3) weighted by each of its C ``weights`` (N, C, P; a candidate's inliers), from their
+    moments (the windows' points are not copied per weighting)."""
+    # About the window's mean used point, so that the moments' difference keeps its digits.
+    used = (weights > 0).any(axis=1)[..., None]
     origin = (pts * used).sum(axis=1, keepdims=True) / np.maximum(used.sum(axis=1), 1)[:, None]
     local = pts - origin
-    weight = inliers.astype(float)
+    weight = weights.astype(float)
     count = np.maximum(weight.sum(axis=2), 1e-12)[..., None]
     centroid = weight @ local / count                                      # (N, C, 3)
     outer = (local[..., :, None] * local[..., None, :]).reshape(*local.shape[:2], 9)
@@ -286,19 +287,11 @@ def _global_plane(depth: np.ndarray, valid: np.ndarray, K: np.ndarray,
     pts = np.stack([(cols - K[0, 2]) / K[0, 0] * z, (rows - K[1, 2]) / K[1, 1] * z, z], axis=1)
     if len(pts) < 3:
         raise DepthError(f"depth_m: only {len(pts)} valid depth pixels, a plane needs 3")
-    normal, offset, _ = _weighted_plane(pts[None], np.ones((1, len(pts))))
+    normal, offset = _weighted_plane(pts[None], np.ones((1, len(pts))))
     return normal[0], float(offset[0])
 
 
-def _weighted_plane(pts: np.ndarray, weights: np.ndarray):
-    wsum = np.maximum(weights.sum(axis=1, keepdims=True), 1e-12)
-    centroid = (pts * weights[..., None]).sum(axis=1) / wsum
-    centred = (pts - centroid[:, None]) * np.sqrt(weights)[..., None]
-    cov = np.einsum("nki,nkj->nij", centred, centred)
-    _, vectors = np.linalg.eigh(cov)
-    normal = vectors[:, :, 0]
-    # Towards the camera (the camera looks along +z_C; the visible side faces −z_C).
-    normal *= np.where(normal[:, 2] > 0, -1.0, 1.0)[:, None]
-    offset = -np.einsum("ni,ni->n", normal, centroid)
-    residual = np.einsum("nki,ni->nk", pts, normal) + offset[:, None]
-    return normal, offset, residual
+def _weighted_plane(pts: np.ndarray, weights: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The least-squares plane of each window's ``pts`` (N, P, 3) under ``weights`` (N, P)."""
+    normal, offset = _weighted_planes(pts, weights[:, None, :])
+    return normal[:, 0], offset[:, 0]
