@@ -48,6 +48,7 @@ planner:
   join_gap_mm: 4.0                 # fragments whose ends are this close ...
   join_angle_deg: 30.0             # ... and point at each other are one crack
   join_offset_mm: 1.5              # ... or pass this close by each other's end
+  wide_wall_margin_mm: 2.7         # a wide crack's views hold its walls moved this far (hand-eye)
   depth_gaps: true                 # plan on the open gaps the depth sees as well as the mask
   depth_gap_mm: 3.0                # ... depth this far below the top face's plane
   depth_gap_min_width_mm: 2.5      # ... at least this wide (narrower: the stereo's specks)

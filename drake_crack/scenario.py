@@ -405,7 +405,9 @@ class PlannerConfig:
     A wide crack — an edge whose mask is wider than ``wide_gap_share`` of the GelSight view's
     short side (its median over the edge) — is touched with the view turned across it: the long
     side spans the gap, so both walls and their rims fall inside the view (up to a gap of nearly
-    the long side), and its contacts are spaced by ``spacing_fraction`` of the short side.
+    the long side), and its contacts are spaced by ``spacing_fraction`` of the short side, with
+    more where the views would not hold a wall moved by ``wide_wall_margin_mm`` (the hand-eye
+    error, ~2 mm at the part, moves the whole plan; ``planning.contacts.hold_both_walls``).
 
     With ``depth_gaps`` the contacts are planned on the visual mask together with the open gaps
     the depth sees (``planning.depth_gaps``, which says how ``depth_gap_mm``,
@@ -430,6 +432,7 @@ class PlannerConfig:
     top_face_close_px: int = 9
     crack_ring_px: list[int] = _list(5, 15)
     wide_gap_share: float = 0.6
+    wide_wall_margin_mm: float = 2.7
     depth_gaps: bool = True
     depth_gap_mm: float = 3.0
     depth_gap_min_width_mm: float = 2.5
@@ -882,9 +885,11 @@ def validate(scenario: Scenario) -> Scenario:
               strict=False)
     _check_detector(s.contact_detector)
     for f in fields(PlannerConfig):
-        # depth_gaps is a switch, its type checked by the loader ("must be bool").
-        if f.name not in ("crack_ring_px", "depth_gaps"):
+        # depth_gaps is a switch, its type checked by the loader ("must be bool"); a wide
+        # crack's wall margin of 0 spaces its views by the short side alone.
+        if f.name not in ("crack_ring_px", "depth_gaps", "wide_wall_margin_mm"):
             _at_least(getattr(s.planner, f.name), f"planner.{f.name}", 0.0)
+    _at_least(s.planner.wide_wall_margin_mm, "planner.wide_wall_margin_mm", 0.0, strict=False)
     _check_vector(s.planner.crack_ring_px, "planner.crack_ring_px", 2)
     if not 0 <= s.planner.crack_ring_px[0] < s.planner.crack_ring_px[1]:
         raise ScenarioError(f"planner.crack_ring_px: needs 0 <= inner < outer, got "

@@ -384,6 +384,39 @@ def test_a_wide_gap_gets_contacts_whose_views_hold_both_walls(width_mm):
     assert len(plan.contacts) >= 3
 
 
+@pytest.mark.parametrize("turn_deg", [45, 60])
+def test_a_wide_cracks_bend_is_held_however_the_calibration_moves_the_plan(turn_deg):
+    """An 8 mm crack bent by 45 and 60° (issue 25): every wall point away from the two ends lies
+    inside some view when the whole plan is moved ``wide_wall_margin_mm`` in any of 16
+    directions, as the hand-eye error moves it. Spaced by the short side alone (and turned
+    towards the nearest contact) the outer wall at the bend falls out of every view: 2.2 and
+    1.5 % of the wall points under the worst move."""
+    from drake_crack.station.gelsight import GELSIGHT
+
+    width_px = int(round(0.008 / (0.33 / K[0, 0])))
+    turn = np.radians(turn_deg)
+    corner = np.array([640.0, 360.0])
+    ends = [corner - [120.0, 0.0], corner + 120.0 * np.array([np.cos(turn), np.sin(turn)])]
+    drawn = np.zeros((H, W), np.uint8)
+    cv2.polylines(drawn, [np.array([ends[0], corner, ends[1]], np.int32)], False, 1, width_px)
+    mask = drawn > 0
+    plan = plan_contacts(mask, plane_depth(), K, X_WC, PARAMS)
+    assert plan.wide_edges == {0}
+    boundary = mask & ~cv2.erode(drawn, np.ones((3, 3), np.uint8)).astype(bool)
+    uv = np.argwhere(boundary)[:, ::-1].astype(float)
+    away = np.min([np.linalg.norm(uv - e, axis=1) for e in ends], axis=0) > width_px / 2 + 25
+    walls_W = lift_exact(uv[away])
+    for angle in np.linspace(0.0, 2 * np.pi, 16, endpoint=False):
+        moved_W = walls_W + PARAMS.wide_wall_margin_mm / 1e3 * np.array(
+            [np.cos(angle), np.sin(angle), 0.0])
+        held = np.zeros(len(moved_W), bool)
+        for c in plan.contacts:
+            d = moved_W - c.p_W
+            held |= ((np.abs(d @ c.R_W[:, 0]) <= GELSIGHT.view_width_m / 2)
+                     & (np.abs(d @ c.R_W[:, 1]) <= GELSIGHT.view_height_m / 2))
+        assert held.all(), (angle, (~held).mean())
+
+
 def test_a_contact_over_a_wide_gap_the_mask_covers_in_part_rests_on_the_rims():
     """A 6 mm gap whose depth reads 8 mm down, the visual mask over its middle 2 mm only: a
     position window (7 mm) over the gap holds mostly the gap's depth, the pad's view (14 mm)

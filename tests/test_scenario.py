@@ -58,6 +58,8 @@ def test_yaml_values_override_defaults():
     ("planner:\n  join_gap_mm: -1.0", "planner.join_gap_mm: must be > 0, got -1.0"),
     ("planner:\n  join_angle_deg: 120.0", "planner.join_angle_deg: must be in (0, 90), got 120.0"),
     ("planner:\n  wide_gap_share: 1.5", "planner.wide_gap_share: must be in (0, 1], got 1.5"),
+    ("planner:\n  wide_wall_margin_mm: -1.0",
+     "planner.wide_wall_margin_mm: must be >= 0, got -1.0"),
     ("planner:\n  join_offset_mm: -0.5", "planner.join_offset_mm: must be > 0, got -0.5"),
     ("planner:\n  depth_gap_mm: 0.0", "planner.depth_gap_mm: must be > 0, got 0.0"),
     ("planner:\n  depth_gaps: 2", "planner.depth_gaps: must be bool, got 2"),

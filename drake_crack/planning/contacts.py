@@ -6,19 +6,20 @@ distance D(p_current, p_k) subject to D < d, with d = ``spacing_fraction`` × th
 length (the paper: 4/5). Unlike the paper's loop, the edge's other key point is always added, so
 the whole edge is covered; key points shared by several edges carry one contact.
 
-Orientation: the view's long side is turned parallel to the vector towards the nearest contact,
-as in the paper — but only among contacts on the same edge(s), so a parallel crack nearby cannot
-turn the sensor across its own crack. On a wide crack (``planner.wide_gap_share``) the view is
-turned across it instead, so that both walls fall inside it, and its contacts are spaced by the
-short side. The pad normal is opposite the surface normal fitted to the top face's depth (all
-the depth where the plan has no outline) over about the pad's size (``normal_window_px``), so
-tilted and curved surfaces are touched perpendicularly (the paper's future work). A contact sits
-on the surface its position window fits, unless that plane lies more than the inlier band off
-that pad-sized window's plane: the pad rests on the surface across its face, and a small window
-over a wide gap the visual mask covers only in part holds mostly the camera's depth down the gap
-(measured: 3 mm low over a 5 mm gap). The mask
-planned on is the visual one with the open gaps the depth sees beside it
-(``planning.depth_gaps``): the network misses most of an 8 mm crack.
+Orientation: the view's long side is turned parallel to the vector towards the nearest contact, as
+in the paper — but only among contacts on the same edge(s), so a parallel crack nearby cannot turn
+the sensor across its own crack. On a wide crack (``planner.wide_gap_share``) the view is turned
+across the crack's direction over the view's short side instead, so that both walls fall inside it;
+its contacts are spaced by the short side, with more where a wall would leave every view if the
+calibration moved the plan by ``planner.wide_wall_margin_mm`` (``hold_both_walls``). The pad normal
+is opposite the surface normal fitted to the top face's depth (all the depth where the plan has no
+outline) over about the pad's size (``normal_window_px``), so tilted and curved surfaces are touched
+perpendicularly (the paper's future work). A contact sits on the surface its position window fits,
+unless that plane lies more than the inlier band off that pad-sized window's plane: the pad rests on
+the surface across its face, and a small window over a wide gap the visual mask covers only in part
+holds mostly the camera's depth down the gap (measured: 3 mm low over a 5 mm gap). The mask planned
+on is the visual one with the open gaps the depth sees beside it (``planning.depth_gaps``): the
+network misses most of an 8 mm crack.
 
 Pure functions: no Drake systems here (``drake_crack.planning.system`` wraps them).
 """
@@ -30,6 +31,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 from pydrake.math import RigidTransform
+from scipy.spatial import cKDTree
 
 from drake_crack.planning.depth_gaps import face_pixels, find_depth_gaps
 from drake_crack.planning.lifting import DepthError, lift_pixels
@@ -40,6 +42,9 @@ from drake_crack.scenario import PlannerConfig
 from drake_crack.station.gelsight import GELSIGHT
 
 EMPTY_MASK_MESSAGE = "empty crack mask: no crack candidate, nothing to touch"
+# Directions a wide crack's wall points are moved in to check that the views hold them however
+# the calibration moves the plan (``hold_both_walls``): 45° apart.
+WALL_SHIFT_DIRECTIONS = 8
 
 
 def spacing_m(params: PlannerConfig, wide: bool = False) -> float:
@@ -151,6 +156,77 @@ def select_along(points_W: np.ndarray, spacing_m: float) -> list[int]:
     return chosen
 
 
+def wall_pixels(edges_px: list[np.ndarray], mask: np.ndarray) -> list[np.ndarray]:
+    """The mask's boundary pixels (row, col) per edge: each to the edge with the nearest
+    skeleton pixel."""
+    boundary = np.argwhere(mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
+                           .astype(bool))
+    if not edges_px or not len(boundary):
+        return [np.zeros((0, 2), int) for _ in edges_px]
+    owner = np.concatenate([np.full(len(p), k) for k, p in enumerate(edges_px)])
+    nearest = owner[cKDTree(np.concatenate(edges_px)).query(boundary)[1]]
+    return [boundary[nearest == k] for k in range(len(edges_px))]
+
+
+def _directions(polyline_W: np.ndarray, reach_m: float) -> np.ndarray:
+    """Unit directions along an ordered polyline at each point: the chord between its points
+    ``reach_m`` of length before and after (clipped at the ends)."""
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(polyline_W, axis=0), axis=1))]
+    before = np.searchsorted(s, s - reach_m)
+    after = np.minimum(np.searchsorted(s, s + reach_m, side="right") - 1, len(s) - 1)
+    chord = polyline_W[after] - polyline_W[before]
+    length = np.linalg.norm(chord, axis=1, keepdims=True)
+    return np.where(length > 0, chord / np.where(length > 0, length, 1.0), [1.0, 0.0, 0.0])
+
+
+def view_margins_m(points_W: np.ndarray, centre_W: np.ndarray, along_W: np.ndarray,
+                   normal_W: np.ndarray) -> np.ndarray:
+    """How far points (…, 3) lie inside a wide crack's view (m; negative: outside): the view
+    centred at ``centre_W``, turned across the crack — its short side along ``along_W`` (unit) —
+    on a surface of normal ``normal_W``."""
+    across_W = np.cross(normal_W, along_W)
+    across_W /= np.linalg.norm(across_W)
+    d = points_W - centre_W
+    return np.minimum(GELSIGHT.view_height_m / 2 - np.abs(d @ along_W),
+                      GELSIGHT.view_width_m / 2 - np.abs(d @ across_W))
+
+
+def hold_both_walls(chosen: list[int], polyline_W: np.ndarray, along_W: np.ndarray,
+                    walls_W: np.ndarray, normal_W: np.ndarray, margin_m: float) -> list[int]:
+    """A wide edge's contacts (indices along ``polyline_W``, whose views' short sides lie along
+    ``along_W``) with more where the views of ``chosen`` do not hold a wall point moved by
+    ``margin_m`` in some direction on the surface (``normal_W``; ``WALL_SHIFT_DIRECTIONS``): at
+    the edge's point nearest that wall point, where a view there holds it ``margin_m`` inside.
+    The calibration (hand-eye) error moves every view over the part at once; spaced by the
+    short side alone, the views hold the outer wall of an 8 mm crack's 30–60° bend by
+    0.1–0.6 mm. A wall point no view on the edge can hold so (a crack's end beyond the last
+    contact, a gap wider than the view's long side less twice the margin) adds nothing."""
+    if len(walls_W) == 0:
+        return chosen
+    e1 = np.cross(normal_W, [1.0, 0.0, 0.0] if abs(normal_W[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(normal_W, e1)
+    angles = np.linspace(0.0, 2 * np.pi, WALL_SHIFT_DIRECTIONS, endpoint=False)
+    moved_W = walls_W[:, None, :] + margin_m * (np.outer(np.cos(angles), e1)
+                                                + np.outer(np.sin(angles), e2))
+
+    def held(k: int) -> np.ndarray:
+        return view_margins_m(moved_W, polyline_W[k], along_W[k], normal_W) >= 0.0
+
+    held_moved = np.any([held(k) for k in chosen], axis=0)
+    nearest = cKDTree(polyline_W).query(walls_W)[1]
+    chosen, tried = set(chosen), np.zeros(len(walls_W), bool)
+    while (short := ~held_moved.all(axis=1) & ~tried).any():
+        i = int(np.flatnonzero(short)[0])
+        tried[i] = True
+        k = int(nearest[i])
+        if k not in chosen and view_margins_m(walls_W[i], polyline_W[k], along_W[k],
+                                              normal_W) >= margin_m:
+            chosen.add(k)
+            held_moved |= held(k)
+    return sorted(chosen)
+
+
 def _polyline_length(points: np.ndarray) -> float:
     return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum())
 
@@ -226,16 +302,25 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
     # Contacts per edge; key points are keyed by node so edges meeting there share one contact.
     slots: dict[tuple, dict] = {}
     distance_px = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5)
+    walls_px = wall_pixels([graph.edges[i] for i in keep], mask)
+    # Seen face-on, the camera's axis is the surface's normal.
+    normal_W = X_WC.rotation().matrix()[:, 2]
     for edge_id, i in enumerate(keep):
         pix = graph.edges[i]
         polyline = p_img[pix[:, 0], pix[:, 1]]
         plan.edges[edge_id] = polyline
         plan.edge_pixels[edge_id] = pix
         wide = is_wide(mask_width_m(distance_px, pix, polyline), params)
-        if wide:
-            plan.wide_edges.add(edge_id)
         a, b = graph.edge_nodes[i]
         chosen = select_along(polyline, spacing_m(params, wide))
+        along_W = None
+        if wide:
+            plan.wide_edges.add(edge_id)
+            along_W = _directions(polyline, GELSIGHT.view_height_m / 2)
+            walls_W = lift_pixels(walls_px[edge_id], depth_m, K, X_WC, exclude=off_surface,
+                                  params=params).p_W
+            chosen = hold_both_walls(chosen, polyline, along_W, walls_W, normal_W,
+                                     params.wide_wall_margin_mm / 1e3)
         for k in chosen:
             if k == 0 or k == len(pix) - 1:
                 node = a if k == 0 else b
@@ -244,6 +329,8 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
                 key, kind = ("edge", edge_id, k), "interior"
             slot = slots.setdefault(key, {"pixel": tuple(int(v) for v in pix[k]), "kind": kind,
                                           "edges": [], "neighbours": set()})
+            if along_W is not None:
+                slot.setdefault("along_W", along_W[k])
             if edge_id not in slot["edges"]:
                 slot["edges"].append(edge_id)
         keys = [("node", a) if k == 0 else ("node", b) if k == len(pix) - 1 else
@@ -275,7 +362,9 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
         if abs((p - p_view) @ n) > inlier_m:
             p = p_view
             plan.lifted_over_view.add(len(plan.contacts))
-        if slot["neighbours"]:
+        if "along_W" in slot:
+            towards = slot["along_W"]
+        elif slot["neighbours"]:
             nearest = min(slot["neighbours"], key=lambda o: np.linalg.norm(
                 p_img[slots[o]["pixel"]] - p))
             towards = p_img[slots[nearest]["pixel"]] - p
