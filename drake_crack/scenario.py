@@ -406,8 +406,10 @@ class PlannerConfig:
     short side (its median over the edge) — is touched with the view turned across it: the long
     side spans the gap, so both walls and their rims fall inside the view (up to a gap of nearly
     the long side), and its contacts are spaced by ``spacing_fraction`` of the short side, with
-    more where the views would not hold a wall moved by ``wide_wall_margin_mm`` (the hand-eye
-    error, ~2 mm at the part, moves the whole plan; ``planning.contacts.hold_both_walls``).
+    more where the views would not hold a wall moved by ``wide_wall_margin_mm``: the hand-eye
+    error moves the whole plan, by up to 1 mm + 0.3° at 0.32 m = 2.7 mm at the part for the
+    default ``camera.hand_eye_error``; on hardware set it to the calibration's accuracy at the
+    part (``planning.contacts.hold_both_walls``).
 
     With ``depth_gaps`` the contacts are planned on the visual mask together with the open gaps
     the depth sees (``planning.depth_gaps``, which says how ``depth_gap_mm``,
@@ -886,7 +888,7 @@ def validate(scenario: Scenario) -> Scenario:
     _check_detector(s.contact_detector)
     for f in fields(PlannerConfig):
         # depth_gaps is a switch, its type checked by the loader ("must be bool"); a wide
-        # crack's wall margin of 0 spaces its views by the short side alone.
+        # crack's wall margin of 0 adds contacts only where a wall lies outside every view.
         if f.name not in ("crack_ring_px", "depth_gaps", "wide_wall_margin_mm"):
             _at_least(getattr(s.planner, f.name), f"planner.{f.name}", 0.0)
     _at_least(s.planner.wide_wall_margin_mm, "planner.wide_wall_margin_mm", 0.0, strict=False)

@@ -389,8 +389,8 @@ def test_a_wide_cracks_bend_is_held_however_the_calibration_moves_the_plan(turn_
     """An 8 mm crack bent by 45 and 60° (issue 25): every wall point away from the two ends lies
     inside some view when the whole plan is moved ``wide_wall_margin_mm`` in any of 16
     directions, as the hand-eye error moves it. Spaced by the short side alone (and turned
-    towards the nearest contact) the outer wall at the bend falls out of every view: 2.2 and
-    1.5 % of the wall points under the worst move."""
+    towards the nearest contact) the outer wall at the bend falls out of every view: 5.6 and
+    8.6 % of the wall points under the worst move."""
     from drake_crack.station.gelsight import GELSIGHT
 
     width_px = int(round(0.008 / (0.33 / K[0, 0])))

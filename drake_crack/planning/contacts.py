@@ -158,25 +158,40 @@ def select_along(points_W: np.ndarray, spacing_m: float) -> list[int]:
 
 def wall_pixels(edges_px: list[np.ndarray], mask: np.ndarray) -> list[np.ndarray]:
     """The mask's boundary pixels (row, col) per edge: each to the edge with the nearest
-    skeleton pixel."""
+    skeleton pixel in its own connected part of the mask (a fragment the plan left out gives
+    none)."""
     boundary = np.argwhere(mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
                            .astype(bool))
     if not edges_px or not len(boundary):
         return [np.zeros((0, 2), int) for _ in edges_px]
+    _, part = cv2.connectedComponents(mask.astype(np.uint8), connectivity=8)
+    skeleton_px = np.concatenate(edges_px)
     owner = np.concatenate([np.full(len(p), k) for k, p in enumerate(edges_px)])
-    nearest = owner[cKDTree(np.concatenate(edges_px)).query(boundary)[1]]
-    return [boundary[nearest == k] for k in range(len(edges_px))]
+    nearest = cKDTree(skeleton_px).query(boundary)[1]
+    same_part = (part[boundary[:, 0], boundary[:, 1]]
+                 == part[skeleton_px[nearest, 0], skeleton_px[nearest, 1]])
+    return [boundary[same_part & (owner[nearest] == k)] for k in range(len(edges_px))]
 
 
-def _directions(polyline_W: np.ndarray, reach_m: float) -> np.ndarray:
-    """Unit directions along an ordered polyline at each point: the chord between its points
-    ``reach_m`` of length before and after (clipped at the ends)."""
+def _directions(polyline_W: np.ndarray, reach_m: float, normal_W: np.ndarray) -> np.ndarray:
+    """Unit directions along an ordered polyline at each point, on the surface of normal
+    ``normal_W`` (unit): the chord between its points ``reach_m`` of length before and after
+    (clipped at the ends); a polyline of one point gets any direction on the surface."""
     s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(polyline_W, axis=0), axis=1))]
     before = np.searchsorted(s, s - reach_m)
     after = np.minimum(np.searchsorted(s, s + reach_m, side="right") - 1, len(s) - 1)
     chord = polyline_W[after] - polyline_W[before]
+    chord -= np.outer(chord @ normal_W, normal_W)
     length = np.linalg.norm(chord, axis=1, keepdims=True)
-    return np.where(length > 0, chord / np.where(length > 0, length, 1.0), [1.0, 0.0, 0.0])
+    return np.where(length > 0, chord / np.where(length > 0, length, 1.0),
+                    _surface_axes(normal_W)[0])
+
+
+def _surface_axes(normal_W: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Two unit directions on a surface of normal ``normal_W`` (unit), square to each other."""
+    e1 = np.cross(normal_W, [1.0, 0.0, 0.0] if abs(normal_W[0]) < 0.9 else [0.0, 1.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(normal_W, e1)
 
 
 def view_margins_m(points_W: np.ndarray, centre_W: np.ndarray, along_W: np.ndarray,
@@ -199,13 +214,12 @@ def hold_both_walls(chosen: list[int], polyline_W: np.ndarray, along_W: np.ndarr
     the edge's point nearest that wall point, where a view there holds it ``margin_m`` inside.
     The calibration (hand-eye) error moves every view over the part at once; spaced by the
     short side alone, the views hold the outer wall of an 8 mm crack's 30–60° bend by
-    0.1–0.6 mm. A wall point no view on the edge can hold so (a crack's end beyond the last
-    contact, a gap wider than the view's long side less twice the margin) adds nothing."""
+    0.1–0.6 mm. A wall point the view at its nearest edge point cannot hold so (a crack's end
+    beyond the last contact, a gap wider than the view's long side less twice the margin) adds
+    nothing."""
     if len(walls_W) == 0:
         return chosen
-    e1 = np.cross(normal_W, [1.0, 0.0, 0.0] if abs(normal_W[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(normal_W, e1)
+    e1, e2 = _surface_axes(normal_W)
     angles = np.linspace(0.0, 2 * np.pi, WALL_SHIFT_DIRECTIONS, endpoint=False)
     moved_W = walls_W[:, None, :] + margin_m * (np.outer(np.cos(angles), e1)
                                                 + np.outer(np.sin(angles), e2))
@@ -215,16 +229,24 @@ def hold_both_walls(chosen: list[int], polyline_W: np.ndarray, along_W: np.ndarr
 
     held_moved = np.any([held(k) for k in chosen], axis=0)
     nearest = cKDTree(polyline_W).query(walls_W)[1]
-    chosen, tried = set(chosen), np.zeros(len(walls_W), bool)
-    while (short := ~held_moved.all(axis=1) & ~tried).any():
-        i = int(np.flatnonzero(short)[0])
-        tried[i] = True
+    chosen = set(chosen)
+    for i in np.flatnonzero(~held_moved.all(axis=1)):
         k = int(nearest[i])
-        if k not in chosen and view_margins_m(walls_W[i], polyline_W[k], along_W[k],
-                                              normal_W) >= margin_m:
+        if (not held_moved[i].all() and k not in chosen
+                and view_margins_m(walls_W[i], polyline_W[k], along_W[k], normal_W) >= margin_m):
             chosen.add(k)
             held_moved |= held(k)
     return sorted(chosen)
+
+
+def _mean_normal(normals_W: np.ndarray, X_WC: RigidTransform) -> np.ndarray:
+    """The mean of an edge's surface normals (unit; pixels joined across a gap have none), or
+    the camera's axis where it has none."""
+    normals_W = normals_W[np.isfinite(normals_W).all(axis=1)]
+    mean = normals_W.sum(axis=0) if len(normals_W) else np.zeros(3)
+    if np.linalg.norm(mean) == 0:
+        mean = X_WC.rotation().matrix()[:, 2]
+    return mean / np.linalg.norm(mean)
 
 
 def _polyline_length(points: np.ndarray) -> float:
@@ -277,6 +299,8 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
     lifted = lift_pixels(pixels, depth_m, K, X_WC, exclude=off_surface, params=params)
     p_img = np.full((*mask.shape, 3), np.nan)
     p_img[pixels[:, 0], pixels[:, 1]] = lifted.p_W
+    n_img = np.full((*mask.shape, 3), np.nan)
+    n_img[pixels[:, 0], pixels[:, 1]] = lifted.n_W
 
     def world_length_mm(edge_pixels: np.ndarray) -> float:
         return 1e3 * _polyline_length(p_img[edge_pixels[:, 0], edge_pixels[:, 1]])
@@ -303,8 +327,6 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
     slots: dict[tuple, dict] = {}
     distance_px = cv2.distanceTransform(mask.astype(np.uint8), cv2.DIST_L2, 5)
     walls_px = wall_pixels([graph.edges[i] for i in keep], mask)
-    # Seen face-on, the camera's axis is the surface's normal.
-    normal_W = X_WC.rotation().matrix()[:, 2]
     for edge_id, i in enumerate(keep):
         pix = graph.edges[i]
         polyline = p_img[pix[:, 0], pix[:, 1]]
@@ -316,7 +338,11 @@ def plan_contacts(mask: np.ndarray, depth_m: np.ndarray, K: np.ndarray, X_WC: Ri
         along_W = None
         if wide:
             plan.wide_edges.add(edge_id)
-            along_W = _directions(polyline, GELSIGHT.view_height_m / 2)
+            normal_W = _mean_normal(n_img[pix[:, 0], pix[:, 1]], X_WC)
+            along_W = _directions(polyline, GELSIGHT.view_height_m / 2, normal_W)
+            # A view at a key point another wide edge shares is turned by that edge.
+            for k, node in ((0, a), (len(pix) - 1, b)):
+                along_W[k] = slots.get(("node", node), {}).get("along_W", along_W[k])
             walls_W = lift_pixels(walls_px[edge_id], depth_m, K, X_WC, exclude=off_surface,
                                   params=params).p_W
             chosen = hold_both_walls(chosen, polyline, along_W, walls_W, normal_W,
