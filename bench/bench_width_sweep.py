@@ -4,14 +4,16 @@
     .venv/bin/python bench/bench_width_sweep.py [--widths-mm 0.2 0.5 1 2 3 5 8]
         [--seeds 0 1 2] [--specs runs/width_specs] [--out runs/bench_width] [--workers 2]
         [--tactile-weights PATH] [--vision-weights PATH] [--passive-widths-mm W ...]
+        [--passive-seeds S ...]
 
 Writes one spec per width (``width_<w>mm.yaml``: a 100 mm crack of constant width with two
 bends, on a 150 × 100 × 12 mm part, no painted fakes; depth twice the width, at least 6 mm,
 cut through from 6 mm), runs ``drake-crack bench --structures SPECS`` on them (resumable:
-finished runs are kept; the passive scan at the first seed of every width, or of
-``--passive-widths-mm``) and prints per width
+finished runs are kept; the passive scan at every width, or at ``--passive-widths-mm``, on
+the first seed or on ``--passive-seeds``) and prints per width
 the medians over the seeds: vision IoU, the active method's coverage, mean and max distance,
-width error and touches; the passive baseline's mean, max and coverage; with the issue's targets
+width error and touches; the passive baseline's mean, max and coverage (medians over the seeds it
+ran on); with the issue's targets
 (coverage ≥ 0.95, active mean ≤ 0.15 mm from 0.3 to 8 mm; width error ≤ 0.05 mm or 5 %,
 whichever is larger). Noise and calibration are the scenario's defaults
 (``diagrams/sim_default.yaml``).
@@ -90,8 +92,9 @@ def sweep_rows(result: dict, widths_mm) -> list[str]:
             f"| {w:g} | {len(ms)} | {_median([m['detection']['vision']['iou'] for m in ms]):.3f}"
             f" | {coverage:.3f} | {mean_mm:.3f} | {_median([a['max_mm'] for a in active]):.3f} | "
             f"{width_error:.3f} | {_median([m['touches']['active'] for m in ms]):g} | "
-            + (f"{passive[0]['mean_mm']:.3f} | {passive[0]['max_mm']:.3f} | "
-               f"{passive[0]['coverage']:.3f} | " if passive else "| | | ")
+            + (" | ".join(f"{_median([p[key] for p in passive]):.3f}"
+                          for key in ("mean_mm", "max_mm", "coverage")) + " | "
+               if passive else "| | | ")
             + (("met" if met else "**not met**") if checked else "outside the targets' range")
             + " |")
     return lines
@@ -102,8 +105,10 @@ def main() -> None:
     parser.add_argument("--widths-mm", type=float, nargs="+", default=[0.2, 0.5, 1, 2, 3, 5, 8])
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2])
     parser.add_argument("--passive-widths-mm", type=float, nargs="*", default=None,
-                        help="the widths that also get the passive scan, at the first seed "
+                        help="the widths that also get the passive scan, at --passive-seeds "
                              "(default: every width; a scan takes minutes)")
+    parser.add_argument("--passive-seeds", type=int, nargs="+", default=None,
+                        help="the seeds of the passive scan (default: the first of --seeds)")
     parser.add_argument("--specs", default="runs/width_specs")
     parser.add_argument("--out", default="runs/bench_width")
     parser.add_argument("--workers", type=int, default=1)
@@ -115,7 +120,7 @@ def main() -> None:
     names = tuple(spec_name(w) for w in passive)
     result = run_bench(tuple(str(p) for p in paths.values()), tuple(args.seeds), names,
                        args.out, workers=args.workers, tactile_weights=args.tactile_weights,
-                       vision_weights=args.vision_weights)
+                       vision_weights=args.vision_weights, passive_seeds=args.passive_seeds)
     for failure in result["failed"]:
         print(f"failed: {failure['structure']} seed {failure['seed']}: "
               f"{failure['traceback'].strip().splitlines()[-1]}")

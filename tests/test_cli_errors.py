@@ -171,6 +171,8 @@ def test_seeds_and_counts_are_refused_not_changed(capsys, tmp_path):
                       "--out", tmp_path / "b"], "--tactile-weights:", "is not a file")
     _refused(capsys, ["bench", "--vision-weights", tmp_path / "none.safetensors",
                       "--out", tmp_path / "b"], "--vision-weights:", "is not a file")
+    _refused(capsys, ["bench", "--seeds", "0", "1", "--passive-seeds", "2",
+                      "--out", tmp_path / "b"], "--passive-seeds: 2 is not among --seeds [0, 1]")
     assert not (tmp_path / "b").exists() or not any((tmp_path / "b").iterdir())
     assert not (tmp_path / "d" / "images").exists() or not any((tmp_path / "d" /
                                                                  "images").iterdir())

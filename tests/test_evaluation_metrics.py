@@ -1,3 +1,6 @@
+import json
+from pathlib import Path
+
 import cv2
 import numpy as np
 import pytest
@@ -252,3 +255,40 @@ def test_a_crack_crossing_the_views_border_has_its_centreline_run_on_to_the_bord
     inside = np.zeros((480, 640), bool)
     inside[100:380, 200:240] = True
     np.testing.assert_array_equal(region_centreline(inside), thin(inside))
+
+
+def test_the_passive_scan_runs_at_the_first_seed_unless_other_seeds_are_named():
+    from drake_crack.evaluation.bench import bench_methods
+
+    assert bench_methods(["a", "b"], (4, 5), {"b"}) == [
+        ("a", 4, "active"), ("a", 5, "active"), ("b", 4, "all"), ("b", 5, "active")]
+    assert [m for _, _, m in bench_methods(["b"], (4, 5, 6), {"b"}, (5, 6))] == [
+        "active", "all", "all"]
+
+
+def test_a_kept_bench_run_without_the_passive_scan_asked_for_is_run_again(monkeypatch, tmp_path):
+    """A run finished as ``active`` is kept for ``active`` but done again for ``all`` (the
+    passive scan now asked at its seed), and a run with the scan is not kept for ``active``."""
+    from drake_crack.evaluation import bench
+    from drake_crack.vision.model import weights_digest
+
+    weights = tmp_path / "w.safetensors"
+    weights.write_bytes(b"weights")
+    done = []
+
+    def inspection(scenario_path, structure, method, seed, out_dir, overwrite, tactile_weights,
+                   vision_weights):
+        done.append(method)
+        recon = {"active_tactile": {}} | ({"passive_tactile": {}} if method == "all" else {})
+        metrics = {"scenario": "sc.yaml", "tactile_weights_sha256": weights_digest(weights),
+                   "vision_weights_sha256": weights_digest(weights), "reconstruction": recon}
+        (Path(out_dir) / "metrics.json").write_text(json.dumps(metrics))
+        return metrics
+
+    monkeypatch.setattr(bench, "run_inspection", inspection)
+    folder = tmp_path / "run"
+    folder.mkdir()
+    for method in ("active", "active", "all", "all", "active"):
+        bench.bench_job(None, "sc.yaml", "s01", 0, method, str(folder), str(weights),
+                        str(weights))
+    assert done == ["active", "all", "active"]

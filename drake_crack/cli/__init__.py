@@ -216,7 +216,7 @@ def _inspect(args) -> int:
 
 
 def _bench(args) -> int:
-    from drake_crack.evaluation.bench import markdown_tables, run_bench
+    from drake_crack.evaluation.bench import markdown_tables, passive_seeds_of, run_bench
     from drake_crack.tactile.evaluate import evaluate_tactile
     from drake_crack.tactile.segmenter import DEFAULT_TACTILE_WEIGHTS
     from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
@@ -226,6 +226,7 @@ def _bench(args) -> int:
     for option, path in (("--tactile-weights", weights), ("--vision-weights", vision_weights)):
         if not Path(path).is_file():
             raise InputError(f"{option}: {path} is not a file")
+    passive_seeds = passive_seeds_of(args.seeds, args.passive_seeds)
     tactile = None
     if Path(args.tactile_data, "test").exists():
         from drake_crack.scenario import load_scenario
@@ -235,7 +236,7 @@ def _bench(args) -> int:
             wide_gaps=load_scenario(args.scenario).wide_gaps).items() if k != "per_image"}
     result = run_bench(tuple(args.structures), tuple(args.seeds), tuple(args.passive),
                        args.out, tactile, args.scenario, _workers(args), args.ray_address,
-                       weights, vision_weights)
+                       weights, vision_weights, passive_seeds)
     for failure in result["failed"]:
         print(f"bench: {failure['structure']} seed {failure['seed']} failed: "
               f"{failure['traceback'].strip().splitlines()[-1]} (traceback in bench.json)",
@@ -498,7 +499,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "*.yaml in them, sorted), e.g. from make-photo-structures")
     p.add_argument("--seeds", nargs="+", type=SEED, default=[0, 1, 2])
     p.add_argument("--passive", nargs="*", default=["s06"],
-                   help="structures that also get the passive scan (at the first seed)")
+                   help="structures that also get the passive scan (at --passive-seeds)")
+    p.add_argument("--passive-seeds", nargs="+", type=SEED, default=None,
+                   help="the seeds of the passive scan (default: the first of --seeds)")
     p.add_argument("--tactile-data", default="data/tactile")
     p.add_argument("--tactile-weights", default=None,
                    help="tactile weights of every run and of Table I (default: the shipped ones)")

@@ -3,9 +3,9 @@ paper's Tables I–III (mean ± SD across structures and seeds), into ``bench.js
 
 Every run is a full ``drake-crack inspect`` (its folder is kept under ``runs/bench/<s>_<seed>``),
 run as a sweep job (``drake_crack.sweep``: one after another, or on Ray);
-the passive scan, ~15 simulated minutes per structure, runs on ``passive_structures`` at the first
-seed only. Table I comes from ``drake-crack eval tactile`` on the tactile data set's held-out
-structures.
+the passive scan, ~15 simulated minutes per structure, runs on ``passive_structures`` at
+``passive_seeds`` (the first seed unless told). Table I comes from ``drake-crack eval tactile``
+on the tactile data set's held-out structures.
 """
 
 from __future__ import annotations
@@ -149,17 +149,38 @@ def bench_job(scenario_path: str | None, scenario: str, entry: str, seed: int, m
               vision_weights: str = str(DEFAULT_VISION_WEIGHTS)) -> dict:
     """One bench run (a sweep job): its ``metrics.json``. Resumes: a run finished on the same
     scenario with the same tactile and visual weights (the same files' bytes, ``weights_digest``:
-    a model replaced at its path is another model) is kept; anything else (a run that did not
-    finish) is done again from the start."""
+    a model replaced at its path is another model) and with the passive scan as asked (``method``
+    ``all`` has it, ``active`` not) is kept; anything else (a run that did not finish) is done
+    again from the start."""
     metrics_path = Path(folder) / "metrics.json"
     metrics = json.loads(metrics_path.read_text()) if metrics_path.exists() else None
     if (metrics is None or metrics.get("scenario") != scenario
             or metrics.get("tactile_weights_sha256") != weights_digest(tactile_weights)
-            or metrics.get("vision_weights_sha256") != weights_digest(vision_weights)):
+            or metrics.get("vision_weights_sha256") != weights_digest(vision_weights)
+            or ("passive_tactile" in metrics.get("reconstruction", {})) != (method == "all")):
         metrics = run_inspection(scenario_path, structure=entry, method=method, seed=seed,
                                  out_dir=folder, overwrite=True, tactile_weights=tactile_weights,
                                  vision_weights=vision_weights)
     return metrics
+
+
+def passive_seeds_of(seeds, passive_seeds=None) -> tuple:
+    """The seeds that get the passive scan: ``passive_seeds``, each one of ``seeds``, or by
+    default the first seed (a scan is hundreds of touches, ~15 simulated minutes)."""
+    passive = tuple(seeds[:1]) if passive_seeds is None else tuple(passive_seeds)
+    stray = [s for s in passive if s not in seeds]
+    if stray:
+        raise InputError(f"--passive-seeds: {stray[0]} is not among --seeds {list(seeds)}")
+    return passive
+
+
+def bench_methods(names, seeds, passive_structures, passive_seeds=None) -> list[tuple]:
+    """``(name, seed, method)`` for every structure name × seed: ``all`` (the active method, the
+    passive scan and the vision baselines) where the name is in ``passive_structures`` and the
+    seed in ``passive_seeds_of(seeds, passive_seeds)``, ``active`` elsewhere."""
+    passive_seeds = passive_seeds_of(seeds, passive_seeds)
+    return [(name, seed, "all" if name in passive_structures and seed in passive_seeds
+             else "active") for name in names for seed in seeds]
 
 
 def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s06",),
@@ -167,13 +188,13 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
               scenario_path: str | None = None, workers: int = 1,
               ray_address: str | None = None,
               tactile_weights: str | Path = DEFAULT_TACTILE_WEIGHTS,
-              vision_weights: str | Path = DEFAULT_VISION_WEIGHTS) -> dict:
+              vision_weights: str | Path = DEFAULT_VISION_WEIGHTS,
+              passive_seeds=None) -> dict:
     """Every structure × seed as a sweep job (``drake_crack.sweep``: in this process, or on Ray
     with ``workers`` / ``ray_address``), then the tables over the runs that finished; a run
     that failed is in ``failed`` with its traceback. Ctrl-C writes what finished and stops."""
     scenario = scenario_path or "diagrams/sim_default.yaml"
     out = Path(out_dir).resolve()
-    out.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
     structures = expand_structures(structures)
     specs = {entry: resolve_spec(entry) for entry in structures}
@@ -184,18 +205,19 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
         raise InputError(f"--structures: more than one spec is named {', '.join(twice)}")
     # Spec and scenario paths as given: a job resolves them in its worker's working directory
     # (the project root, on every machine of a cluster: docs/scaling.md).
+    entries = {specs[e].name: e for e in structures}
+    passive_names = {n for n, e in entries.items()
+                     if e in passive_structures or n in passive_structures}
     planned = []
-    for entry in structures:
-        name = specs[entry].name
-        for seed in seeds:
-            method = ("all" if (entry in passive_structures or name in passive_structures)
-                      and seed == seeds[0] else "active")
-            planned.append((f"{name}_{seed}", {
-                "scenario_path": scenario_path, "scenario": str(scenario), "entry": entry,
-                "seed": seed, "method": method, "folder": str(out / f"{name}_{seed}"),
-                "tactile_weights": str(tactile_weights), "vision_weights": str(vision_weights)},
-                {"structure": name, "seed": seed, "method": method,
-                 "with_fakes": specs[entry].has_fakes}))
+    for name, seed, method in bench_methods(names, tuple(seeds), passive_names, passive_seeds):
+        entry = entries[name]
+        planned.append((f"{name}_{seed}", {
+            "scenario_path": scenario_path, "scenario": str(scenario), "entry": entry,
+            "seed": seed, "method": method, "folder": str(out / f"{name}_{seed}"),
+            "tactile_weights": str(tactile_weights), "vision_weights": str(vision_weights)},
+            {"structure": name, "seed": seed, "method": method,
+             "with_fakes": specs[entry].has_fakes}))
+    out.mkdir(parents=True, exist_ok=True)
     interrupted = False
     try:
         results = run_jobs(bench_job, [(key, kwargs) for key, kwargs, _ in planned],
@@ -216,6 +238,8 @@ def run_bench(structures=DEFAULT_NAMES, seeds=(0, 1, 2), passive_structures=("s0
               "wall_s": round(time.perf_counter() - started, 1),
               "structures": [specs[e].name for e in structures], "seeds": list(seeds),
               "passive_structures": list(passive_structures),
+              "passive_seeds": sorted({about["seed"] for _, _, about in planned
+                                       if about["method"] == "all"}),
               "noise": runs[0]["metrics"]["noise"] if runs else {},
               "contact_detector": load_scenario(scenario_path).contact_detector.__dict__,
               "tactile_segmentation": tactile_eval, **aggregate(runs),
