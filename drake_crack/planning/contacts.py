@@ -160,6 +160,8 @@ def wall_pixels(edges_px: list[np.ndarray], mask: np.ndarray) -> list[np.ndarray
     """The mask's boundary pixels (row, col) per edge: each to the edge with the nearest
     skeleton pixel in its own connected part of the mask (a fragment the plan left out gives
     none)."""
+    # Every pixel with any background neighbour, not ``regions.region_outline``'s 4-neighbour
+    # outline: fewer wall points there let 8 mm seed 0 lose more (coverage 0.963 against 0.968).
     boundary = np.argwhere(mask & ~cv2.erode(mask.astype(np.uint8), np.ones((3, 3), np.uint8))
                            .astype(bool))
     if not edges_px or not len(boundary):
