@@ -1,4 +1,5 @@
-# The shipped visual segmenter: the synthetic-only model (diagrams/train_vision_cpu.yaml, kept as
+# models/weights/vision_mixed.safetensors (the default until issue 25's every-width model was
+# fine-tuned from it): the synthetic-only model (diagrams/train_vision_cpu.yaml, kept as
 # models/weights/vision_synthetic.safetensors) fine-tuned on our renders plus the real road-crack
 # photos of ../shared/data/crackforest/ (CrackForest, non-commercial research use only; the photos
 # are read from there, never copied into this repository). On two CPU cores:

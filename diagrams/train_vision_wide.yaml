@@ -1,5 +1,6 @@
-# The shipped visual segmenter fine-tuned for every width an inspector meets (issue 25): the
-# mixed model (diagrams/train_vision_mixed.yaml) trained on renders whose cracks are drawn
+# models/weights/vision_wide.safetensors, fine-tuned for every width an inspector meets (issue 25;
+# the default, diagrams/train_vision_every_width.yaml, does it better): the mixed model
+# (diagrams/train_vision_mixed.yaml, vision_mixed.safetensors) trained on renders whose cracks are drawn
 # log-uniform from 0.1 to 10 mm wide (the generator's default), with the real road-crack photos
 # of ../shared/data/crackforest/ (CrackForest, non-commercial research use only; read from there,
 # never copied into this repository) kept beside them so the real-photo skill is not lost.
@@ -12,7 +13,7 @@ model:
   output_stride: 16
   decoder_channels: 128
   crack_class_weight: 10.0         # paper: crack pixels weighted 10x
-init_weights: models/weights/vision_default.safetensors
+init_weights: models/weights/vision_mixed.safetensors
 sources:
   - name: synthetic_wide
     data_dir: data/vision_wide

@@ -209,6 +209,23 @@ def test_the_shipped_training_configs_load():
     assert Path(mixed.init_weights).exists()
 
 
+def test_the_shipped_visual_model_is_the_every_width_configs_run():
+    """The default was trained on the sources of ``train_vision_every_width.yaml`` (renders drawn
+    0.1–10 mm and 0.2–3 mm wide, and the real photos), from weights that ship beside it."""
+    from pathlib import Path
+
+    from drake_crack.vision.model import load_weights
+    from drake_crack.vision.segmenter import DEFAULT_VISION_WEIGHTS
+    from drake_crack.vision.train import load_train_config
+
+    config = load_train_config("diagrams/train_vision_every_width.yaml")
+    _, model_config, extra = load_weights(DEFAULT_VISION_WEIGHTS, "vision")
+    assert set(extra["train_images"]) == {s.name for s in config.sources}
+    assert model_config.encoder == config.model.encoder
+    assert Path(config.init_weights).exists()
+    assert Path(config.init_weights).resolve() != DEFAULT_VISION_WEIGHTS.resolve()
+
+
 def test_eval_tactile_renders_its_missing_held_out_set(tmp_path, capsys):
     """A fresh clone has no data/tactile: the held-out structures are rendered (deterministic),
     not reported as a missing folder; the training structures are not."""

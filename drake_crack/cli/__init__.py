@@ -489,8 +489,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "against the GelSight's no-contact reference; models/weights/"
                         "tactile_rgb.safetensors reads the raw frame)")
     p.add_argument("--vision-weights", default=None,
-                   help="visual weights (default: the shipped ones; models/weights/"
-                        "vision_wide.safetensors is trained on cracks 0.1–10 mm wide)")
+                   help="visual weights (default: the shipped ones, trained on cracks "
+                        "0.1–10 mm wide; models/weights/vision_mixed.safetensors is the "
+                        "previous default, trained on 0.5–3 mm)")
     p.set_defaults(func=_inspect)
 
     p = sub.add_parser("bench", help="inspect default structures × seeds; Tables I–III")
