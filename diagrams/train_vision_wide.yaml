@@ -1,9 +1,9 @@
 # models/weights/vision_wide.safetensors, fine-tuned for every width an inspector meets (issue 25;
 # the default, diagrams/train_vision_every_width.yaml, does it better): the mixed model
-# (diagrams/train_vision_mixed.yaml, vision_mixed.safetensors) trained on renders whose cracks are drawn
-# log-uniform from 0.1 to 10 mm wide (the generator's default), with the real road-crack photos
-# of ../shared/data/crackforest/ (CrackForest, non-commercial research use only; read from there,
-# never copied into this repository) kept beside them so the real-photo skill is not lost.
+# (diagrams/train_vision_mixed.yaml, vision_mixed.safetensors) trained on renders whose cracks
+# are drawn log-uniform from 0.1 to 10 mm wide (the generator's default), with the real road-crack
+# photos of ../shared/data/crackforest/ (CrackForest, non-commercial research use only; read from
+# there, never copied into this repository) kept beside them so the real-photo skill is not lost.
 # On two CPU cores:
 # .venv/bin/drake-crack make-dataset vision --n 400 --out data/vision_wide --workers 2
 # .venv/bin/drake-crack train vision --config diagrams/train_vision_wide.yaml

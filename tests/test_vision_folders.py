@@ -211,8 +211,8 @@ def test_the_shipped_training_configs_load():
 
 def test_the_shipped_visual_model_is_the_every_width_config_s_run():
     """The default was trained on the sources of ``train_vision_every_width.yaml`` (renders drawn
-    0.1–10 mm and 0.2–3 mm wide, and the real photos) with their split's image counts, from
-    weights that ship beside it (not from itself)."""
+    0.1–10 mm and 0.2–3 mm wide, and the real photos), each with images trained on, from weights
+    that ship beside it (not from itself)."""
     from pathlib import Path
 
     from drake_crack.vision.model import load_weights
@@ -222,7 +222,7 @@ def test_the_shipped_visual_model_is_the_every_width_config_s_run():
     config = load_train_config("diagrams/train_vision_every_width.yaml")
     _, model_config, extra = load_weights(DEFAULT_VISION_WEIGHTS, "vision")
     assert set(extra["train_images"]) == {s.name for s in config.sources}
-    assert extra["train_images"]["synthetic_narrow"] > 0 < extra["train_images"]["synthetic_wide"]
+    assert all(extra["train_images"][s.name] > 0 for s in config.sources)
     assert model_config.decoder_channels == config.model.decoder_channels
     assert Path(config.init_weights).exists()
     assert Path(config.init_weights).resolve() != DEFAULT_VISION_WEIGHTS.resolve()

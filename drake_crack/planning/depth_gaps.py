@@ -1,8 +1,9 @@
 """Open cracks the camera's depth sees and its colour network misses (issue 25).
 
 The visual network finds an 8 mm crack poorly (IoU 0.29 for the default model, trained on every
-width; 0.12 for ``vision_mixed``, trained on 0.5–3 mm): down such a gap the camera sees its floor, or the table through a crack that
-runs through the part, and the network reads that dark band as not part. The camera's depth (a
+width; 0.12 for ``vision_mixed``, trained on 0.5–3 mm): down such a gap the camera sees its
+floor, or the table through a crack that runs through the part, and the network reads that dark
+band as not part. The camera's depth (a
 D435's active stereo, ``station.stereo_depth``) sees down a gap wider than its matching window as
 a drop below the top face. So the contacts are planned on the visual mask together with the
 pixels on the top face (``part_outline``) whose depth lifts to more than ``depth_gap_mm`` below
